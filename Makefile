@@ -1,0 +1,40 @@
+# Fresh machine: `make demo` sets everything up and runs the main job; `make test` runs the tests.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+SCENARIO ?= scenes/default.yaml
+OUT ?= out/default
+export MUJOCO_GL ?= egl
+
+.PHONY: setup demo scan test lint format models bench clean
+
+setup: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml scripts/install_system_deps.sh
+	bash scripts/install_system_deps.sh
+	python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $@
+
+demo: setup
+	$(VENV)/bin/scanbot scan $(SCENARIO) --out $(OUT)/scan --rerun $(OUT)/scan.rrd
+
+test: setup
+	CI=1 $(PY) -m pytest -q
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: setup
+	$(VENV)/bin/ruff format .
+	$(VENV)/bin/ruff check --fix .
+
+models: setup
+	$(PY) scripts/build_models.py
+
+bench: setup
+	$(PY) scripts/bench_scan.py
+
+clean:
+	rm -rf out .pytest_cache

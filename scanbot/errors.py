@@ -1,0 +1,28 @@
+"""One base error for everything the user can fix, and a few subclasses.
+
+Every message names the cause and the fix; the CLI prints it without a traceback and exits 2.
+"""
+
+
+class ScanbotError(Exception):
+    """Base class of all errors caused by bad input or an impossible request."""
+
+
+class ConfigError(ScanbotError):
+    """A scenario file is missing, malformed, or holds an unknown key or a bad value."""
+
+
+class ModelError(ScanbotError):
+    """An object model is unknown, its mesh file is missing, or models_info.json is malformed."""
+
+
+class IKError(ScanbotError):
+    """A requested view pose cannot be reached by the arm."""
+
+
+class ScanError(ScanbotError):
+    """A scan produced nothing usable (for example the camera never saw the object)."""
+
+
+class OutputError(ScanbotError):
+    """An output location cannot be used (for example it holds a different result)."""

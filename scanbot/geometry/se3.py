@@ -1,0 +1,99 @@
+"""SE(3) / SO(3) tools: construction, inverse, log/exp, and the paper's distances.
+
+Transforms are 4x4 float64 arrays named ``T_a_b`` (pose of frame b in frame a, ``p_a = T_a_b @ p_b``).
+Quaternions stay out of the core: the two helpers at the bottom are the only conversion points
+(MuJoCo wants wxyz; scipy and Rerun want xyzw).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+_EPS = 1e-12
+
+
+def make_T(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Build a transform from R, shape (3, 3), and t, shape (3,). Returns shape (4, 4) float64."""
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = t
+    return T
+
+
+def inv_T(T_a_b: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid transform: T_a_b, shape (4, 4) -> T_b_a, shape (4, 4)."""
+    R = T_a_b[:3, :3]
+    return make_T(R.T, -R.T @ T_a_b[:3, 3])
+
+
+def transform_points(T_a_b: np.ndarray, points_b: np.ndarray) -> np.ndarray:
+    """Map points, shape (N, 3), from frame b to frame a."""
+    return points_b @ T_a_b[:3, :3].T + T_a_b[:3, 3]
+
+
+def rpy_to_R(rpy_rad: np.ndarray) -> np.ndarray:
+    """URDF roll-pitch-yaw (fixed axes X, then Y, then Z): R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    return Rotation.from_euler("xyz", rpy_rad).as_matrix()
+
+
+def hat(w: np.ndarray) -> np.ndarray:
+    """Skew-symmetric matrix, shape (3, 3), of w, shape (3,): hat(w) @ v = w x v."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def vee(W: np.ndarray) -> np.ndarray:
+    """Inverse of hat: the vector of a skew-symmetric matrix."""
+    return np.array([W[2, 1], W[0, 2], W[1, 0]])
+
+
+def so3_exp(w: np.ndarray) -> np.ndarray:
+    """Rodrigues: rotation vector w (axis * angle, rad), shape (3,) -> R, shape (3, 3)."""
+    return Rotation.from_rotvec(w).as_matrix()
+
+
+def so3_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vector of R (angle in [0, pi]); robust near 0 and pi, unlike the raw eq. (4)."""
+    return Rotation.from_matrix(R).as_rotvec()
+
+
+def rotation_angle(R: np.ndarray) -> float:
+    """theta(R) of eq. (5), in rad, computed stably from the rotation vector."""
+    return float(np.linalg.norm(so3_log(R)))
+
+
+def translation_distance(t1: np.ndarray, t2: np.ndarray) -> float:
+    """Eq. (1): Euclidean distance between two translations (metres)."""
+    return float(np.linalg.norm(np.asarray(t1) - np.asarray(t2)))
+
+
+def rotation_distance(R1: np.ndarray, R2: np.ndarray) -> float:
+    """Eq. (3): Riemannian distance (1/sqrt 2) ||log(R1^T R2)||_F, which equals the angle in rad."""
+    return rotation_angle(R1.T @ R2)
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:
+    """Camera pose T_world_cam (OpenCV axes: z toward target, x right, y down) at ``eye``.
+
+    Raises ValueError when the viewing direction is parallel to ``up`` (the roll is undefined).
+    """
+    eye = np.asarray(eye, dtype=float)
+    z = np.asarray(target, dtype=float) - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, np.asarray(up, dtype=float))
+    if np.linalg.norm(x) < 1e-9:
+        raise ValueError("look_at: viewing direction is parallel to the up vector")
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return make_T(np.column_stack([x, y, z]), eye)
+
+
+def quat_wxyz_from_R(R: np.ndarray) -> np.ndarray:
+    """MuJoCo boundary: R, shape (3, 3) -> unit quaternion (w, x, y, z)."""
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    return np.array([w, x, y, z])
+
+
+def quat_xyzw_from_R(R: np.ndarray) -> np.ndarray:
+    """scipy / Rerun boundary: R, shape (3, 3) -> unit quaternion (x, y, z, w)."""
+    return Rotation.from_matrix(R).as_quat()

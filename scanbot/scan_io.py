@@ -1,0 +1,205 @@
+"""Scan directories on disk.
+
+Layout (documented in docs/scan_format.md)::
+
+    DIR/scan.json            metadata: intrinsics, frames (time, encoders, GT poses, file names)
+    DIR/rgb/000000.png       8-bit RGB
+    DIR/depth/000000.png     16-bit z-depth in units of depth_scale_m (0.1 mm), 0 = no measurement
+    DIR/mask/000000.png      16-bit instance ids, 0 = background, i = objects[i - 1]
+
+A scan is written into a sibling folder and renamed into place only when complete, so a crash
+never leaves a directory that looks finished.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from scanbot.errors import OutputError, ScanError
+from scanbot.geometry.camera import Intrinsics
+from scanbot.sim.scan import Frame
+
+SCAN_FORMAT = "scanbot-scan/1"
+DEPTH_SCALE_M = 1e-4  # one depth-PNG unit = 0.1 mm: 6.5 m range, 0.05 mm rounding error
+PNG_FLAGS = [cv2.IMWRITE_PNG_COMPRESSION, 1]
+
+
+def check_output_dir(out_dir: Path, *, marker: str, fingerprint: str, what: str) -> None:
+    """Refuse an output directory that holds anything but a result with the same fingerprint.
+
+    ``marker`` is the metadata file of the result kind (scan.json); an empty or missing directory
+    is fine, and so is one holding the same result (it is replaced).
+    """
+    if not out_dir.exists():
+        return
+    if not out_dir.is_dir():
+        raise OutputError(f"--out {out_dir} is a file, not a directory: choose another path")
+    entries = list(out_dir.iterdir())
+    if not entries:
+        return
+    meta_path = out_dir / marker
+    if not meta_path.is_file():
+        raise OutputError(
+            f"--out {out_dir} is not empty and holds no {marker}: choose an empty or new directory"
+        )
+    try:
+        existing = json.loads(meta_path.read_text()).get("fingerprint")
+    except (json.JSONDecodeError, AttributeError):
+        existing = None
+    if existing != fingerprint:
+        raise OutputError(
+            f"--out {out_dir} already holds a different {what} (fingerprint {existing}, this one is "
+            f"{fingerprint}): choose another --out or delete the directory"
+        )
+
+
+def write_json_atomic(path: Path, payload: dict) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(payload, indent=1) + "\n")
+    os.replace(tmp, path)
+
+
+def replace_dir(staging: Path, final: Path) -> None:
+    """Move a completed staging directory to ``final``, replacing what is there."""
+    old = None
+    if final.exists():
+        old = final.with_name(f".{final.name}.old-{os.getpid()}")
+        os.replace(final, old)
+    os.replace(staging, final)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _matrix(T: np.ndarray) -> list[list[float]]:
+    return np.asarray(T, dtype=float).tolist()
+
+
+class ScanWriter:
+    """Writes frames as they arrive (PNG encoding on worker threads) and publishes the scan on
+    ``commit``; ``abort`` (or leaving the with-block by an exception) leaves nothing behind."""
+
+    def __init__(self, out_dir: Path, *, header: dict) -> None:
+        self.out_dir = Path(out_dir)
+        check_output_dir(self.out_dir, marker="scan.json", fingerprint=header["fingerprint"], what="scan")
+        self.out_dir.parent.mkdir(parents=True, exist_ok=True)
+        self.staging = self.out_dir.with_name(f".{self.out_dir.name}.partial-{os.getpid()}")
+        shutil.rmtree(self.staging, ignore_errors=True)
+        for sub in ("rgb", "depth", "mask"):
+            (self.staging / sub).mkdir(parents=True)
+        self.header = header
+        self.frames: list[dict] = []
+        self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="png-writer")
+        self._jobs: list[Future] = []
+
+    def __enter__(self) -> ScanWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            self.abort()
+
+    def _write(self, rel: str, image: np.ndarray) -> None:
+        if not cv2.imwrite(str(self.staging / rel), image, PNG_FLAGS):
+            raise OSError(f"could not write {self.staging / rel}")
+
+    def add(self, frame: Frame) -> None:
+        name = f"{frame.index:06d}.png"
+        depth_units = np.rint(frame.depth_m / DEPTH_SCALE_M).clip(0, 65535).astype(np.uint16)
+        self._jobs.append(self._pool.submit(self._write, f"rgb/{name}", frame.rgb[..., ::-1]))
+        self._jobs.append(self._pool.submit(self._write, f"depth/{name}", depth_units))
+        self._jobs.append(self._pool.submit(self._write, f"mask/{name}", frame.mask))
+        self.frames.append(
+            {
+                "index": frame.index,
+                "time_s": frame.time_s,
+                "keyframe": frame.is_keyframe,
+                "joints_rad": frame.joints_rad.tolist(),
+                "joints_true_rad": frame.joints_true_rad.tolist(),
+                "T_base_cam_gt": _matrix(frame.T_base_cam_gt),
+                "T_base_obj_gt": [_matrix(T) for T in frame.T_base_obj_gt],
+                "target_pixels": int((frame.mask == 1).sum()),
+                "rgb": f"rgb/{name}",
+                "depth": f"depth/{name}",
+                "mask": f"mask/{name}",
+            }
+        )
+
+    def commit(self) -> Path:
+        """Finish the writes, check the scan saw its object, and move it into place."""
+        try:
+            for job in self._jobs:
+                job.result()
+            if not any(f["target_pixels"] for f in self.frames):
+                raise ScanError(
+                    "the camera saw the target object in no frame: check 'objects[0].position_xy_m', "
+                    "'trajectory' (standoff, elevation, azimuths) and 'camera.T_tool_cam'"
+                )
+            write_json_atomic(self.staging / "scan.json", {**self.header, "frames": self.frames})
+            replace_dir(self.staging, self.out_dir)
+        except BaseException:
+            self.abort()
+            raise
+        finally:
+            self._pool.shutdown(wait=True)
+        return self.out_dir
+
+    def abort(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        shutil.rmtree(self.staging, ignore_errors=True)
+
+
+@dataclass
+class ScanRecord:
+    """A scan read back from disk; images are loaded per frame on demand."""
+
+    path: Path
+    meta: dict
+    intrinsics: Intrinsics
+
+    @property
+    def frames(self) -> list[dict]:
+        return self.meta["frames"]
+
+    def load_frame(self, index: int) -> Frame:
+        f = self.frames[index]
+        rgb = cv2.imread(str(self.path / f["rgb"]), cv2.IMREAD_COLOR)
+        depth = cv2.imread(str(self.path / f["depth"]), cv2.IMREAD_UNCHANGED)
+        mask = cv2.imread(str(self.path / f["mask"]), cv2.IMREAD_UNCHANGED)
+        if rgb is None or depth is None or mask is None:
+            raise ScanError(f"frame {index} of {self.path} has missing or unreadable images")
+        return Frame(
+            index=f["index"],
+            time_s=f["time_s"],
+            rgb=rgb[..., ::-1].copy(),
+            depth_m=depth.astype(np.float32) * np.float32(self.meta["depth_scale_m"]),
+            mask=mask,
+            joints_rad=np.asarray(f["joints_rad"]),
+            joints_true_rad=np.asarray(f["joints_true_rad"]),
+            T_base_cam_gt=np.asarray(f["T_base_cam_gt"]),
+            T_base_obj_gt=[np.asarray(T) for T in f["T_base_obj_gt"]],
+            is_keyframe=f["keyframe"],
+        )
+
+
+def load_scan(path: Path) -> ScanRecord:
+    path = Path(path)
+    meta_path = path / "scan.json"
+    if not meta_path.is_file():
+        raise ScanError(f"{path} holds no scan.json: pass a directory written by 'scanbot scan'")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ScanError(f"{meta_path} is corrupt ({exc}): run 'scanbot scan' again") from None
+    if meta.get("format") != SCAN_FORMAT:
+        raise ScanError(f"{meta_path} has format {meta.get('format')!r}, expected {SCAN_FORMAT!r}")
+    i = meta["intrinsics"]
+    intr = Intrinsics(i["width"], i["height"], i["fx"], i["fy"], i["cx"], i["cy"])
+    return ScanRecord(path=path, meta=meta, intrinsics=intr)

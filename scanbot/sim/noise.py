@@ -1,0 +1,152 @@
+"""Sensor noise of a structured-light RGB-D camera (Kinect v1 / ASUS Xtion class).
+
+Sources:
+- Axial noise: C. V. Nguyen, S. Izadi, D. Lovell, "Modeling Kinect Sensor Noise for Improved 3D
+  Reconstruction and Tracking", 3DIMPVT 2012, eq. (4): sigma_z(z, theta) = 0.0012 + 0.0019 (z - 0.4)^2
+  + 0.0001 / sqrt(z) * theta^2 / (pi/2 - theta)^2 metres (z in metres, theta the incidence angle).
+- Lateral noise: same paper, eq. (3): sigma_L(theta) = 0.8 + 0.035 theta / (pi/2 - theta) pixels.
+- Disparity quantization: K. Khoshelham, S. O. Elberink, "Accuracy and Resolution of Kinect Depth
+  Data", Sensors 2012: depth is z = f b / d with the disparity d quantized to 1/8 pixel, so the
+  depth step grows as z^2 / (f b) / 8.
+- Missing pixels at depth discontinuities and grazing angles, and the working range: the projector
+  pattern is occluded or too distorted there (Khoshelham & Elberink, §3; Nguyen et al., §4).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy.special import ndtri
+
+from scanbot.config import CameraSpec, DepthNoiseSpec, RgbNoiseSpec
+from scanbot.geometry.camera import Intrinsics
+
+
+def nguyen_axial_sigma_m(z_m: np.ndarray, theta_rad: np.ndarray | float = 0.0) -> np.ndarray:
+    """Nguyen et al. 2012 eq. (4), metres."""
+    theta = np.minimum(np.asarray(theta_rad, dtype=np.float32), np.float32(np.radians(89.0)))
+    z = np.maximum(np.asarray(z_m, dtype=np.float32), np.float32(1e-6))
+    a = theta / (np.float32(np.pi / 2) - theta)
+    return (
+        np.float32(0.0012)
+        + np.float32(0.0019) * (z - np.float32(0.4)) ** 2
+        + np.float32(1e-4) / np.sqrt(z) * a * a
+    )
+
+
+def nguyen_lateral_sigma_px(theta_rad: np.ndarray) -> np.ndarray:
+    """Nguyen et al. 2012 eq. (3), pixels."""
+    theta = np.minimum(np.asarray(theta_rad, dtype=np.float32), np.float32(np.radians(89.0)))
+    return np.float32(0.8) + np.float32(0.035) * theta / (np.float32(np.pi / 2) - theta)
+
+
+def incidence_angle_rad(depth_m: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """Angle between each pixel's viewing ray and the surface normal, from depth gradients.
+
+    For P = z (x, y, 1) with x = (u - cx) / fx, y = (v - cy) / fy, the normal dP/du x dP/dv is
+    parallel to (-gu, -gv, gu x + gv y + z) with gu = fx dz/du, gv = fy dz/dv, and its dot product
+    with the ray (x, y, 1) is z, so cos(theta) = z / (|n| |ray|). pi/2 where there is no depth.
+    """
+    z = depth_m.astype(np.float32)
+    dz_du = np.zeros_like(z)
+    dz_dv = np.zeros_like(z)
+    dz_du[:, 1:-1] = 0.5 * (z[:, 2:] - z[:, :-2])
+    dz_dv[1:-1] = 0.5 * (z[2:] - z[:-2])
+    dz_du[:, 0], dz_du[:, -1] = dz_du[:, 1], dz_du[:, -2]
+    dz_dv[0], dz_dv[-1] = dz_dv[1], dz_dv[-2]
+    x, y, ray_norm = _ray_terms(intr)
+    gu = dz_du * np.float32(intr.fx)
+    gv = dz_dv * np.float32(intr.fy)
+    nz = gu * x + gv * y + z
+    n_norm = np.sqrt(gu * gu + gv * gv + nz * nz)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cos = z / (n_norm * ray_norm)
+    theta = np.arccos(np.clip(np.nan_to_num(cos, nan=0.0), 0.0, 1.0))
+    theta[z <= 0] = np.float32(np.pi / 2)
+    return theta
+
+
+_RAY_CACHE: dict[Intrinsics, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _ray_terms(intr: Intrinsics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalised image coordinates x (1, W), y (H, 1) and |(x, y, 1)| (H, W), float32, cached."""
+    if intr not in _RAY_CACHE:
+        x = ((np.arange(intr.width) - intr.cx) / intr.fx).astype(np.float32)[None, :]
+        y = ((np.arange(intr.height) - intr.cy) / intr.fy).astype(np.float32)[:, None]
+        _RAY_CACHE[intr] = (x, y, np.sqrt(x * x + y * y + 1).astype(np.float32))
+    return _RAY_CACHE[intr]
+
+
+# Inverse-CDF table of the standard normal at 2^16 equally likely levels: indexing it with uniform
+# 16-bit integers draws N(0, 1) (tails cut at 4.3 sigma, variance 0.9997) several times faster
+# than Generator.standard_normal, which matters at 0.3-0.9 M samples per frame.
+_NORMAL_LUT = ndtri((np.arange(65536) + 0.5) / 65536).astype(np.float32)
+
+
+def standard_normal_fast(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """Draws of N(0, 1), float32, from ``rng`` through the inverse-CDF table."""
+    return _NORMAL_LUT[rng.integers(0, 65536, size=shape, dtype=np.uint16)]
+
+
+def apply_depth_noise(
+    depth_m: np.ndarray,
+    *,
+    intr: Intrinsics,
+    camera: CameraSpec,
+    spec: DepthNoiseSpec,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Noisy depth, shape (H, W) float32 metres, 0 = no measurement; ``depth_m`` is not changed."""
+    clean = depth_m.astype(np.float32)
+    valid = clean > 0
+    need_theta = spec.axial or spec.lateral or spec.grazing_dropout
+    theta = incidence_angle_rad(clean, intr) if need_theta else None
+    out = clean.copy()
+
+    if spec.lateral:
+        # Jitter where each pixel samples the scene; visible as ragged edges.
+        sigma_px = nguyen_lateral_sigma_px(np.where(valid, theta, 0.0))
+        h, w = clean.shape
+        gx = np.arange(w, dtype=np.float32)[None, :]
+        gy = np.arange(h, dtype=np.float32)[:, None]
+        map_x = gx + standard_normal_fast(rng, (h, w)) * sigma_px
+        map_y = gy + standard_normal_fast(rng, (h, w)) * sigma_px
+        out = cv2.remap(out, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+        theta = cv2.remap(theta, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+        valid = out > 0
+
+    if spec.axial and spec.axial_scale > 0:
+        sigma = nguyen_axial_sigma_m(out, np.where(valid, theta, 0.0)) * spec.axial_scale
+        out = np.where(valid, out + standard_normal_fast(rng, out.shape) * sigma, 0.0).astype(np.float32)
+
+    if spec.quantization:
+        fb = intr.fx * spec.baseline_m  # pixel * metre
+        with np.errstate(divide="ignore"):
+            disparity = np.where(out > 0, fb / out, 0.0)
+        disparity = np.round(disparity / spec.subpixel) * spec.subpixel
+        with np.errstate(divide="ignore"):
+            out = np.where(disparity > 0, fb / disparity, 0.0).astype(np.float32)
+
+    drop = np.zeros(out.shape, dtype=bool)
+    if spec.edge_dropout:
+        # A pixel next to a jump in the clean depth loses the projector pattern (shadowing).
+        lo = cv2.erode(np.where(valid, clean, 1e3).astype(np.float32), np.ones((3, 3), np.uint8))
+        hi = cv2.dilate(clean, np.ones((3, 3), np.uint8))
+        drop |= (hi - lo) > spec.edge_jump_m
+    if spec.grazing_dropout and theta is not None:
+        drop |= theta > np.radians(spec.grazing_angle_deg)
+    if spec.random_dropout > 0:
+        drop |= rng.random(out.shape) < spec.random_dropout
+    out[drop] = 0.0
+    out[(out < camera.min_range_m) | (out > camera.max_range_m)] = 0.0
+    return out
+
+
+def apply_rgb_noise(rgb: np.ndarray, *, spec: RgbNoiseSpec, rng: np.random.Generator) -> np.ndarray:
+    """Additive Gaussian sensor noise (sigma in 8-bit levels), clipped to uint8."""
+    if not spec.enabled or spec.sigma <= 0:
+        return rgb
+    # rgb is integer, so round(rgb + n) = rgb + round(n): add rounded noise with saturation.
+    noise = np.rint(standard_normal_fast(rng, rgb.shape) * spec.sigma).astype(np.int16)
+    return cv2.add(rgb, noise, dtype=cv2.CV_8U)

@@ -1,0 +1,115 @@
+"""Robot side of the scan: stepping the physics under the servos, and what the encoders report.
+
+The encoders carry the misalignment sources the paper names (its §2.1): noise and quantization of
+the joint readings, a latency between image time and encoder time (PC-controller communication
+delay), and vibration of the camera relative to the flange.
+"""
+
+from __future__ import annotations
+
+import bisect
+
+import mujoco
+import numpy as np
+
+from scanbot.config import EncoderSpec
+from scanbot.geometry.camera import convert_camera_axes
+from scanbot.geometry.se3 import make_T, quat_wxyz_from_R, so3_exp
+from scanbot.sim.world import World
+
+
+class RobotSim:
+    """Steps MuJoCo while the position servos track q_ref(t); logs the true joint angles at every
+    physics step so that stale (latency-shifted) readings can be served."""
+
+    def __init__(self, world: World, q_start: np.ndarray) -> None:
+        self.world = world
+        self.model = world.model
+        self.data = mujoco.MjData(self.model)
+        self.data.qpos[world.qpos_adr] = q_start  # initial state, before any stepping
+        self.data.ctrl[:] = q_start
+        mujoco.mj_forward(self.model, self.data)
+        self._t_log: list[float] = [0.0]
+        self._q_log: list[np.ndarray] = [self.q_true()]
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def q_true(self) -> np.ndarray:
+        return self.data.qpos[self.world.qpos_adr].copy()
+
+    def step_until(self, t_s: float, q_ref) -> None:
+        """Advance physics to time t_s, commanding ctrl = q_ref(time) at each step."""
+        dt = self.model.opt.timestep
+        while self.data.time + 0.5 * dt < t_s:
+            self.data.ctrl[:] = q_ref(self.data.time)
+            mujoco.mj_step(self.model, self.data)
+            self._t_log.append(float(self.data.time))
+            self._q_log.append(self.q_true())
+
+    def q_at(self, t_s: float) -> np.ndarray:
+        """True joint angles at time t_s (linear interpolation of the physics log)."""
+        t_s = min(max(t_s, self._t_log[0]), self._t_log[-1])
+        i = bisect.bisect_left(self._t_log, t_s)
+        if i == 0:
+            return self._q_log[0].copy()
+        t0, t1 = self._t_log[i - 1], self._t_log[i]
+        a = 0.0 if t1 == t0 else (t_s - t0) / (t1 - t0)
+        return (1 - a) * self._q_log[i - 1] + a * self._q_log[i]
+
+    def T_base_tool_true(self) -> np.ndarray:
+        b = self.world.tool_body_id
+        return make_T(self.data.xmat[b].reshape(3, 3), self.data.xpos[b])
+
+    def T_base_cam_true(self) -> np.ndarray:
+        """Ground-truth camera pose (OpenCV axes), vibration included."""
+        c = self.world.camera_id
+        T_base_mjcam = make_T(self.data.cam_xmat[c].reshape(3, 3), self.data.cam_xpos[c])
+        return convert_camera_axes(T_base_mjcam)
+
+
+class Encoders:
+    """Joint readings as the robot controller reports them alongside an image taken at t."""
+
+    def __init__(self, spec: EncoderSpec, rng: np.random.Generator) -> None:
+        self.spec = spec
+        self.rng = rng
+
+    def read(self, robot: RobotSim, t_image_s: float) -> np.ndarray:
+        s = self.spec
+        q = robot.q_at(t_image_s - (s.latency_s if s.latency else 0.0))
+        if s.noise and s.noise_std_rad > 0:
+            q = q + self.rng.normal(0.0, s.noise_std_rad, q.shape)
+        if s.quantization and s.resolution_rad > 0:
+            q = np.round(q / s.resolution_rad) * s.resolution_rad
+        return q
+
+
+class CameraVibration:
+    """Small rigid motion of the camera on its mount: per axis a sum of sinusoids at the given
+    frequencies with seeded phases, applied to the MuJoCo camera's pose on tool0."""
+
+    def __init__(self, spec: EncoderSpec, world: World, rng: np.random.Generator) -> None:
+        self.enabled = spec.vibration and (spec.vibration_amplitude_m > 0 or spec.vibration_amplitude_deg > 0)
+        self.world = world
+        self.freqs = np.asarray(spec.vibration_frequencies_hz)
+        n = len(self.freqs)
+        # amplitude split over the frequencies so the peak is about the configured amplitude
+        self.amp_m = spec.vibration_amplitude_m / np.sqrt(n)
+        self.amp_rad = np.radians(spec.vibration_amplitude_deg) / np.sqrt(n)
+        self.phases = rng.uniform(0.0, 2 * np.pi, size=(6, n))
+
+    def offset(self, t_s: float) -> np.ndarray:
+        """Perturbation T_cam_cam', shape (4, 4), at time t_s."""
+        waves = np.sin(2 * np.pi * self.freqs * t_s + self.phases).sum(axis=1)
+        return make_T(so3_exp(self.amp_rad * waves[3:]), self.amp_m * waves[:3])
+
+    def apply(self, model: mujoco.MjModel, t_s: float) -> None:
+        if not self.enabled:
+            return
+        T_tool_cam = self.world.T_tool_cam @ self.offset(t_s)
+        T = convert_camera_axes(T_tool_cam)
+        cid = self.world.camera_id
+        model.cam_pos[cid] = T[:3, 3]
+        model.cam_quat[cid] = quat_wxyz_from_R(T[:3, :3])

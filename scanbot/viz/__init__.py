@@ -1,0 +1,1 @@
+"""Rerun logging: the one side channel every stage may write to."""

@@ -1,0 +1,172 @@
+"""Rerun recording of a scan, in named transform frames.
+
+The robot comes from Rerun's URDF loader (meshes resolved through AMENT_PREFIX_PATH) and is
+animated by the encoder readings, so ``tool0`` is where the robot *believes* the flange is; the
+camera hangs off it at the hand-eye transform the pipeline uses. The simulator's ground-truth
+camera is drawn beside it. Frames used: ``base_link`` (= scanbot's base), the URDF links,
+``camera`` / ``camera_image`` (believed), ``camera_gt`` / ``camera_gt_image``, ``object_<i>``.
+
+The recording is written to a temporary name and renamed when closed.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+from rerun.urdf import UrdfTree
+
+from scanbot.geometry.camera import Intrinsics
+from scanbot.geometry.se3 import transform_points
+from scanbot.robot_description import JOINT_NAMES, cmeel_prefix, urdf_text_for_rerun
+
+BASE_FRAME = "base_link"
+DEPTH_UNITS_PER_M = 10000.0
+
+
+def _transform(T_parent_child: np.ndarray, parent: str, child: str) -> rr.Transform3D:
+    return rr.Transform3D(
+        translation=T_parent_child[:3, 3],
+        mat3x3=T_parent_child[:3, :3],
+        parent_frame=parent,
+        child_frame=child,
+    )
+
+
+class RerunLog:
+    """Writes one .rrd file. Use as a context manager; on an exception the file is not created."""
+
+    def __init__(self, path: Path, *, recording_name: str = "scanbot") -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
+        self.rec = rr.RecordingStream("scanbot", recording_id=recording_name)
+        self.rec.save(str(self._tmp))
+        self._revolute = []
+
+    def __enter__(self) -> RerunLog:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(keep=exc_type is None)
+
+    def close(self, *, keep: bool = True) -> None:
+        self.rec.flush()
+        self.rec.disconnect()
+        if keep:
+            os.replace(self._tmp, self.path)
+        else:
+            self._tmp.unlink(missing_ok=True)
+
+    # -- static scene -------------------------------------------------------------------------
+
+    def log_robot(self) -> None:
+        """Load the UR5 with Rerun's URDF loader (collision STLs as visuals)."""
+        prefix = str(cmeel_prefix())
+        paths = os.environ.get("AMENT_PREFIX_PATH", "")
+        if prefix not in paths.split(os.pathsep):
+            os.environ["AMENT_PREFIX_PATH"] = os.pathsep.join(p for p in (prefix, paths) if p)
+        with tempfile.TemporaryDirectory() as tmp:
+            urdf = Path(tmp) / "ur5.urdf"
+            urdf.write_text(urdf_text_for_rerun())
+            self.rec.log_file_from_path(urdf, entity_path_prefix="world/robot", static=True)
+            tree = UrdfTree.from_file_path(urdf)
+        joints = {j.name: j for j in tree.joints()}
+        self._revolute = [joints[name] for name in JOINT_NAMES]
+
+    def log_camera_model(self, intr: Intrinsics, T_tool_cam: np.ndarray) -> None:
+        """The believed camera (on tool0 at T_tool_cam) and the GT camera, as pinhole frustums."""
+        self.rec.log("world/camera", _transform(T_tool_cam, "tool0", "camera"), static=True)
+        for name, parent, color in (
+            ("camera", "camera", (255, 170, 0)),
+            ("camera_gt", "camera_gt", (0, 200, 90)),
+        ):
+            self.rec.log(
+                f"world/{name}/image",
+                rr.Pinhole(
+                    image_from_camera=intr.K,
+                    resolution=[intr.width, intr.height],
+                    camera_xyz=rr.ViewCoordinates.RDF,
+                    parent_frame=parent,
+                    child_frame=f"{parent}_image",
+                    image_plane_distance=0.08,
+                    color=color,
+                ),
+                static=True,
+            )
+        for sub in ("rgb", "depth", "mask"):
+            self.rec.log(f"world/camera/image/{sub}", rr.CoordinateFrame("camera_image"), static=True)
+        for sub in ("target", "context"):
+            self.rec.log(f"world/cloud/{sub}", rr.CoordinateFrame(BASE_FRAME), static=True)
+
+    def log_object(self, index: int, name: str, mesh, T_base_obj: np.ndarray, rgb: tuple) -> None:
+        """Ground-truth object mesh (vertices in metres, model frame) at T_base_obj."""
+        path = f"world/objects/{index}_{name}"
+        self.rec.log(path, _transform(T_base_obj, BASE_FRAME, f"object_{index}"), static=True)
+        self.rec.log(
+            f"{path}/mesh",
+            rr.CoordinateFrame(f"object_{index}"),
+            rr.Mesh3D(
+                vertex_positions=mesh.vertices,
+                triangle_indices=mesh.faces,
+                vertex_normals=mesh.vertex_normals,
+                albedo_factor=[*rgb, 1.0],
+            ),
+            static=True,
+        )
+
+    def log_table(self, center_xy_m, size_xy_m, thickness_m: float) -> None:
+        self.rec.log(
+            "world/table",
+            rr.CoordinateFrame(BASE_FRAME),
+            rr.Boxes3D(
+                centers=[[center_xy_m[0], center_xy_m[1], -thickness_m / 2]],
+                half_sizes=[[size_xy_m[0] / 2, size_xy_m[1] / 2, thickness_m / 2]],
+                colors=[(60, 64, 70)],
+                fill_mode="solid",
+            ),
+            static=True,
+        )
+
+    # -- per frame ----------------------------------------------------------------------------
+
+    def log_frame(
+        self,
+        *,
+        index: int,
+        time_s: float,
+        joints_rad: np.ndarray,
+        T_base_cam_gt: np.ndarray,
+        rgb: np.ndarray,
+        depth_m: np.ndarray,
+        mask: np.ndarray,
+        target_points_cam: np.ndarray,
+        context_points_cam: np.ndarray,
+        T_base_cam: np.ndarray,
+    ) -> None:
+        """One frame on the ``frame`` and ``scan_time`` timelines. The point clouds, shape (N, 3)
+        in the camera frame, are drawn in the base frame through the believed pose T_base_cam."""
+        self.rec.set_time("frame", sequence=index)
+        self.rec.set_time("scan_time", duration=time_s)
+        for joint, q in zip(self._revolute, joints_rad, strict=True):
+            self.rec.log("world/robot/joint_transforms", joint.compute_transform(float(q), clamp=False))
+        self.rec.log("world/camera_gt", _transform(T_base_cam_gt, BASE_FRAME, "camera_gt"))
+        # JPEG colour and 0.1 mm integer depth keep a 140-frame recording around 100 MB
+        self.rec.log("world/camera/image/rgb", rr.Image(rgb).compress(jpeg_quality=90))
+        depth_units = np.rint(depth_m * DEPTH_UNITS_PER_M).clip(0, 65535).astype(np.uint16)
+        self.rec.log("world/camera/image/depth", rr.DepthImage(depth_units, meter=DEPTH_UNITS_PER_M))
+        ids = mask.astype(np.uint8) if mask.max(initial=0) < 256 else mask
+        self.rec.log("world/camera/image/mask", rr.SegmentationImage(ids))
+        self.rec.log(
+            "world/cloud/target",
+            rr.Points3D(transform_points(T_base_cam, target_points_cam), radii=0.001, colors=(230, 120, 40)),
+        )
+        self.rec.log(
+            "world/cloud/context",
+            rr.Points3D(
+                transform_points(T_base_cam, context_points_cam), radii=0.002, colors=(150, 150, 160)
+            ),
+        )
