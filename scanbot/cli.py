@@ -4,11 +4,8 @@ with status 2; nothing half-written is left behind."""
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede importing mujoco
 
 EXIT_BAD_INPUT = 2
 

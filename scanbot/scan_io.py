@@ -29,7 +29,14 @@ from scanbot.sim.scan import Frame
 
 SCAN_FORMAT = "scanbot-scan/1"
 DEPTH_SCALE_M = 1e-4  # one depth-PNG unit = 0.1 mm: 6.5 m range, 0.05 mm rounding error
-PNG_FLAGS = [cv2.IMWRITE_PNG_COMPRESSION, 1]
+# Noisy sensor images barely compress: the SUB filter with Huffman-only coding writes them in
+# half the default's time at about the same size (scripts/bench_scan.py); masks compress by RLE.
+PNG_FAST = [
+    cv2.IMWRITE_PNG_COMPRESSION, 1,
+    cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY,
+    cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB,
+]  # fmt: skip
+PNG_MASK = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
 
 
 def check_output_dir(out_dir: Path, *, marker: str, fingerprint: str, what: str) -> None:
@@ -106,16 +113,16 @@ class ScanWriter:
         if exc_type is not None:
             self.abort()
 
-    def _write(self, rel: str, image: np.ndarray) -> None:
-        if not cv2.imwrite(str(self.staging / rel), image, PNG_FLAGS):
+    def _write(self, rel: str, image: np.ndarray, flags: list[int]) -> None:
+        if not cv2.imwrite(str(self.staging / rel), image, flags):
             raise OSError(f"could not write {self.staging / rel}")
 
     def add(self, frame: Frame) -> None:
         name = f"{frame.index:06d}.png"
         depth_units = np.rint(frame.depth_m / DEPTH_SCALE_M).clip(0, 65535).astype(np.uint16)
-        self._jobs.append(self._pool.submit(self._write, f"rgb/{name}", frame.rgb[..., ::-1]))
-        self._jobs.append(self._pool.submit(self._write, f"depth/{name}", depth_units))
-        self._jobs.append(self._pool.submit(self._write, f"mask/{name}", frame.mask))
+        self._jobs.append(self._pool.submit(self._write, f"rgb/{name}", frame.rgb[..., ::-1], PNG_FAST))
+        self._jobs.append(self._pool.submit(self._write, f"depth/{name}", depth_units, PNG_FAST))
+        self._jobs.append(self._pool.submit(self._write, f"mask/{name}", frame.mask, PNG_MASK))
         self.frames.append(
             {
                 "index": frame.index,

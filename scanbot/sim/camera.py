@@ -1,44 +1,102 @@
 """Offscreen RGB-D rendering of the flange camera (MuJoCo, EGL): colour, metric z-depth and a
-ground-truth instance mask, all in the OpenCV image convention."""
+ground-truth instance mask, all in the OpenCV image convention.
+
+A lean replacement for ``mujoco.Renderer``: two passes instead of three. The lit pass yields
+colour; the segmentation pass yields the mask and the depth together (its depth buffer is exact to
+about 0.05 mm, the multisampled lit pass's is not), and the mask is decoded through a per-frame
+lookup table instead of per-pixel remapping.
+"""
 
 from __future__ import annotations
 
-import os
+import mujoco
+import numpy as np
+from mujoco.gl_context import GLContext
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported anywhere through here
-
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from scanbot.sim.world import World  # noqa: E402
+from scanbot.sim.world import World
 
 
 class RGBDRenderer:
     """Renders rgb (H, W, 3) uint8, depth (H, W) float32 metres along the optical axis (0 where
-    nothing is hit), and mask (H, W) uint16 instance ids (0 = background)."""
+    nothing is hit within the far plane), and mask (H, W) uint16 instance ids (0 = background)."""
 
     def __init__(self, world: World) -> None:
         intr = world.intrinsics
+        model = world.model
         self.world = world
-        self.renderer = mujoco.Renderer(world.model, height=intr.height, width=intr.width)
-        self._far_m = world.model.vis.map.zfar * world.model.stat.extent
+        self.width, self.height = intr.width, intr.height
+        if self.width > model.vis.global_.offwidth or self.height > model.vis.global_.offheight:
+            raise ValueError("image larger than the model's offscreen buffer")  # build_world sizes it
+        self._gl = GLContext(self.width, self.height)
+        self._gl.make_current()
+        self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100.value)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
+        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR  # reversed Z: 0 = far plane
+        self._scene = mujoco.MjvScene(model, maxgeom=2000)
+        self._option = mujoco.MjvOption()
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._camera.fixedcamid = world.camera_id
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._rgb = np.empty((self.height, self.width, 3), np.uint8)
+        self._zbuf = np.empty((self.height, self.width), np.float32)
+        self._seg = np.empty((self.height, self.width, 3), np.uint8)
+        # reversed-Z perspective: depth = d / (z_buffer + c), as glFrustum defines it
+        extent = model.stat.extent
+        near = np.float32(model.vis.map.znear * extent)
+        far = np.float32(model.vis.map.zfar * extent)
+        c = -(far + near) / (far - near)
+        d = -(np.float32(2) * far * near) / (far - near)
+        self._c = float(np.float32(-0.5) * c - np.float32(0.5))
+        self._d = float(np.float32(-0.5) * d)
+        self._far_m = float(far)
 
     def render(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        r = self.renderer
-        r.update_scene(data, camera=self.world.camera_id)
-        rgb = r.render().copy()
-        r.enable_depth_rendering()
-        depth = r.render().astype(np.float32)
-        r.disable_depth_rendering()
-        r.enable_segmentation_rendering()
-        seg = r.render()
-        r.disable_segmentation_rendering()
-        depth[depth >= 0.999 * self._far_m] = 0.0
-        geom_ids = seg[..., 0]
-        is_geom = (seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (geom_ids >= 0)
-        mask = np.zeros(geom_ids.shape, dtype=np.uint16)
-        mask[is_geom] = self.world.geom_instance[geom_ids[is_geom]]
-        return rgb, depth, mask
+        self._gl.make_current()
+        model = self.world.model
+        scene = self._scene
+        mujoco.mjv_updateScene(
+            model, data, self._option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL.value, scene
+        )
+        mujoco.mjr_render(self._rect, scene, self._ctx)
+        mujoco.mjr_readPixels(self._rgb, None, self._rect, self._ctx)
+        rgb = self._rgb[::-1].copy()  # OpenGL rows run bottom-up
+
+        scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = True
+        scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = True
+        try:
+            mujoco.mjr_render(self._rect, scene, self._ctx)
+            mujoco.mjr_readPixels(self._seg, self._zbuf, self._rect, self._ctx)
+        finally:
+            scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = False
+            scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = False
+        with np.errstate(divide="ignore"):
+            depth = (self._d / (self._zbuf[::-1].astype(np.float64) + self._c)).astype(np.float32)
+        depth[(depth >= 0.999 * self._far_m) | ~np.isfinite(depth)] = 0.0
+        return rgb, depth, self._decode_segmentation()
+
+    def _decode_segmentation(self) -> np.ndarray:
+        """IDCOLOR encodes (scene geom index + 1) in the 24-bit colour; map it to instance ids."""
+        scene = self._scene
+        lut = np.zeros(scene.ngeom + 1, dtype=np.uint16)
+        geom_type = int(mujoco.mjtObj.mjOBJ_GEOM)
+        for g in scene.geoms[: scene.ngeom]:
+            if g.segid >= 0 and g.objtype == geom_type and g.objid >= 0:
+                lut[g.segid + 1] = self.world.geom_instance[g.objid]
+        seg = self._seg[::-1]
+        if scene.ngeom < 255:
+            ids = seg[..., 0]  # higher bytes are zero
+        else:
+            ids = (
+                seg[..., 0].astype(np.int64)
+                | (seg[..., 1].astype(np.int64) << 8)
+                | (seg[..., 2].astype(np.int64) << 16)
+            )
+        return lut[np.minimum(ids, scene.ngeom)]
 
     def close(self) -> None:
-        self.renderer.close()
+        if getattr(self, "_gl", None) is not None:
+            self._gl.make_current()
+            self._ctx.free()
+            self._gl.free()
+            self._gl = None

@@ -97,49 +97,61 @@ def apply_depth_noise(
     spec: DepthNoiseSpec,
     rng: np.random.Generator,
 ) -> np.ndarray:
-    """Noisy depth, shape (H, W) float32 metres, 0 = no measurement; ``depth_m`` is not changed."""
-    clean = depth_m.astype(np.float32)
+    """Noisy depth, shape (H, W) float32 metres, 0 = no measurement; ``depth_m`` is not changed.
+
+    Order: axial noise on the true surface, lateral jitter of where pixels sample it, disparity
+    quantization, then the dropouts and the working range.
+    """
+    clean = np.asarray(depth_m, dtype=np.float32)
     valid = clean > 0
     need_theta = spec.axial or spec.lateral or spec.grazing_dropout
     theta = incidence_angle_rad(clean, intr) if need_theta else None
     out = clean.copy()
 
-    if spec.lateral:
-        # Jitter where each pixel samples the scene; visible as ragged edges.
-        sigma_px = nguyen_lateral_sigma_px(np.where(valid, theta, 0.0))
-        h, w = clean.shape
-        gx = np.arange(w, dtype=np.float32)[None, :]
-        gy = np.arange(h, dtype=np.float32)[:, None]
-        map_x = gx + standard_normal_fast(rng, (h, w)) * sigma_px
-        map_y = gy + standard_normal_fast(rng, (h, w)) * sigma_px
-        out = cv2.remap(out, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
-        theta = cv2.remap(theta, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
-        valid = out > 0
-
     if spec.axial and spec.axial_scale > 0:
-        sigma = nguyen_axial_sigma_m(out, np.where(valid, theta, 0.0)) * spec.axial_scale
-        out = np.where(valid, out + standard_normal_fast(rng, out.shape) * sigma, 0.0).astype(np.float32)
+        sigma = nguyen_axial_sigma_m(clean, theta)
+        sigma *= np.float32(spec.axial_scale)
+        sigma *= standard_normal_fast(rng, clean.shape)
+        out += sigma
+        out[~valid] = 0.0
+
+    if spec.lateral:
+        # Jitter where each pixel samples the scene (nearest neighbour): ragged edges, and small
+        # depth changes on slanted surfaces.
+        sigma_px = nguyen_lateral_sigma_px(theta)
+        h, w = clean.shape
+        map_x = standard_normal_fast(rng, (h, w))
+        map_x *= sigma_px
+        map_x += np.arange(w, dtype=np.float32)[None, :]
+        map_y = standard_normal_fast(rng, (h, w))
+        map_y *= sigma_px
+        map_y += np.arange(h, dtype=np.float32)[:, None]
+        out = cv2.remap(out, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+        if spec.grazing_dropout:
+            theta = cv2.remap(theta, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
 
     if spec.quantization:
-        fb = intr.fx * spec.baseline_m  # pixel * metre
-        with np.errstate(divide="ignore"):
-            disparity = np.where(out > 0, fb / out, 0.0)
-        disparity = np.round(disparity / spec.subpixel) * spec.subpixel
-        with np.errstate(divide="ignore"):
-            out = np.where(disparity > 0, fb / disparity, 0.0).astype(np.float32)
+        fb = np.float32(intr.fx * spec.baseline_m)  # pixel * metre
+        step = np.float32(spec.subpixel)
+        measured = out > 0
+        disparity = np.divide(fb, out, out=np.zeros_like(out), where=measured)
+        np.rint(disparity / step, out=disparity)
+        disparity *= step
+        out = np.divide(fb, disparity, out=np.zeros_like(out), where=disparity > 0)
 
     drop = np.zeros(out.shape, dtype=bool)
     if spec.edge_dropout:
-        # A pixel next to a jump in the clean depth loses the projector pattern (shadowing).
-        lo = cv2.erode(np.where(valid, clean, 1e3).astype(np.float32), np.ones((3, 3), np.uint8))
-        hi = cv2.dilate(clean, np.ones((3, 3), np.uint8))
-        drop |= (hi - lo) > spec.edge_jump_m
-    if spec.grazing_dropout and theta is not None:
-        drop |= theta > np.radians(spec.grazing_angle_deg)
+        # A pixel next to a jump in the true depth loses the projector pattern (shadowing).
+        kernel = np.ones((3, 3), np.uint8)
+        lo = cv2.erode(np.where(valid, clean, np.float32(1e3)), kernel)
+        hi = cv2.dilate(clean, kernel)
+        drop |= (hi - lo) > np.float32(spec.edge_jump_m)
+    if spec.grazing_dropout:
+        drop |= theta > np.float32(np.radians(spec.grazing_angle_deg))
     if spec.random_dropout > 0:
-        drop |= rng.random(out.shape) < spec.random_dropout
+        drop |= rng.random(out.shape, dtype=np.float32) < spec.random_dropout
+    drop |= (out < camera.min_range_m) | (out > camera.max_range_m)
     out[drop] = 0.0
-    out[(out < camera.min_range_m) | (out > camera.max_range_m)] = 0.0
     return out
 
 
@@ -147,6 +159,8 @@ def apply_rgb_noise(rgb: np.ndarray, *, spec: RgbNoiseSpec, rng: np.random.Gener
     """Additive Gaussian sensor noise (sigma in 8-bit levels), clipped to uint8."""
     if not spec.enabled or spec.sigma <= 0:
         return rgb
-    # rgb is integer, so round(rgb + n) = rgb + round(n): add rounded noise with saturation.
-    noise = np.rint(standard_normal_fast(rng, rgb.shape) * spec.sigma).astype(np.int16)
+    # rgb is integer, so round(rgb + n) = rgb + round(n): draw rounded noise from an integer table
+    # and add it with saturation.
+    table = np.rint(_NORMAL_LUT * np.float32(spec.sigma)).astype(np.int16)
+    noise = table[rng.integers(0, 65536, size=rgb.shape, dtype=np.uint16)]
     return cv2.add(rgb, noise, dtype=cv2.CV_8U)

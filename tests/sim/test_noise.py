@@ -1,0 +1,135 @@
+"""The depth noise model against its sources, measured on synthetic planes."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from scanbot.config import CameraSpec, DepthNoiseSpec, RgbNoiseSpec
+from scanbot.geometry.camera import Intrinsics
+from scanbot.sim.noise import (
+    apply_depth_noise,
+    apply_rgb_noise,
+    incidence_angle_rad,
+    nguyen_axial_sigma_m,
+    standard_normal_fast,
+)
+
+INTR = Intrinsics(width=160, height=120, fx=142.575, fy=142.575, cx=79.5, cy=59.5)
+OFF = DepthNoiseSpec(
+    axial=False, lateral=False, quantization=False, edge_dropout=False, grazing_dropout=False
+)
+
+
+def tilted_plane_depth(z0: float, tilt_rad: float) -> np.ndarray:
+    """z-depth of the plane through (0, 0, z0) whose normal is tilted by tilt_rad about the camera x axis."""
+    n = np.array([0.0, np.sin(tilt_rad), -np.cos(tilt_rad)])
+    rays = INTR.pixel_rays()
+    # points z * ray with n . (z ray - p0) = 0
+    return (n @ np.array([0, 0, z0]) / (rays @ n)).astype(np.float32)
+
+
+@pytest.mark.parametrize("z0", [0.6, 1.2])
+def test_axial_sigma_matches_nguyen_at_two_distances(z0):
+    spec = dataclasses.replace(OFF, axial=True)
+    depth = np.full((INTR.height, INTR.width), z0, np.float32)
+    rng = np.random.default_rng(0)
+    residuals = np.concatenate(
+        [
+            (apply_depth_noise(depth, intr=INTR, camera=CameraSpec(), spec=spec, rng=rng) - z0).ravel()
+            for _ in range(5)
+        ]
+    )
+    expected = float(nguyen_axial_sigma_m(z0))
+    assert abs(residuals.std() / expected - 1) < 0.2
+    assert abs(residuals.mean()) < 0.05 * expected
+
+
+def test_axial_sigma_grows_with_incidence_angle():
+    spec = dataclasses.replace(OFF, axial=True)
+    rng = np.random.default_rng(1)
+    flat = tilted_plane_depth(0.8, 0.0)
+    tilted = tilted_plane_depth(0.8, np.radians(70))
+    theta = incidence_angle_rad(tilted, INTR)
+    centre = (slice(50, 70), slice(70, 90))
+    res_flat = apply_depth_noise(flat, intr=INTR, camera=CameraSpec(), spec=spec, rng=rng) - flat
+    res_tilt = apply_depth_noise(tilted, intr=INTR, camera=CameraSpec(), spec=spec, rng=rng) - tilted
+    expected_tilt = nguyen_axial_sigma_m(tilted[centre], theta[centre]).mean()
+    assert res_tilt[centre].std() > 1.5 * res_flat[centre].std()
+    assert abs(res_tilt[centre].std() / expected_tilt - 1) < 0.2
+
+
+def test_incidence_angle_of_known_planes():
+    for tilt_deg in (0.0, 30.0, 60.0):
+        depth = tilted_plane_depth(1.0, np.radians(tilt_deg))
+        theta = incidence_angle_rad(depth, INTR)
+        # the centre ray is the optical axis, so there the incidence equals the tilt
+        assert np.degrees(theta[60, 80]) == pytest.approx(tilt_deg, abs=0.5)
+
+
+def test_disparity_quantization_steps():
+    spec = dataclasses.replace(OFF, quantization=True)
+    z = np.linspace(0.5, 2.0, INTR.width * INTR.height, dtype=np.float32).reshape(INTR.height, INTR.width)
+    out = apply_depth_noise(z, intr=INTR, camera=CameraSpec(), spec=spec, rng=np.random.default_rng(0))
+    fb = INTR.fx * spec.baseline_m
+    disparity = fb / out
+    assert np.allclose(disparity / spec.subpixel, np.round(disparity / spec.subpixel), atol=1e-3)
+    step = z**2 / fb * spec.subpixel  # the depth step at z (first order; 1/d is convex, hence 5 %)
+    assert np.all(np.abs(out - z) <= step / 2 * 1.05 + 1e-6)
+
+
+def test_range_limits_and_dropouts():
+    cam = CameraSpec(min_range_m=0.5, max_range_m=1.5)
+    depth = np.full((INTR.height, INTR.width), 1.0, np.float32)
+    depth[:, :40] = 0.3  # closer than min range
+    depth[:, 120:] = 2.0  # farther than max range
+    out = apply_depth_noise(
+        depth,
+        intr=INTR,
+        camera=cam,
+        spec=dataclasses.replace(OFF, edge_dropout=True),
+        rng=np.random.default_rng(0),
+    )
+    assert np.all(out[:, :40] == 0) and np.all(out[:, 120:] == 0)
+    assert np.all(out[:, 41:119] == 1.0)
+    assert np.all(out[:, 40] == 0) and np.all(out[:, 119] == 0)  # pixels at the depth jumps are lost
+    grazing = tilted_plane_depth(1.0, np.radians(85))
+    out = apply_depth_noise(
+        grazing,
+        intr=INTR,
+        camera=CameraSpec(),
+        spec=dataclasses.replace(OFF, grazing_dropout=True),
+        rng=np.random.default_rng(0),
+    )
+    assert (out[50:70, 70:90] == 0).all()
+
+
+def test_lateral_noise_moves_edges_not_flat_interior():
+    spec = dataclasses.replace(OFF, lateral=True)
+    depth = np.full((INTR.height, INTR.width), 1.0, np.float32)
+    depth[:, 80:] = 1.3
+    out = apply_depth_noise(depth, intr=INTR, camera=CameraSpec(), spec=spec, rng=np.random.default_rng(0))
+    assert np.all(out[:, 10:70] == 1.0) and np.all(out[:, 90:150] == np.float32(1.3))
+    assert (out[:, 79:81] != depth[:, 79:81]).any()
+
+
+def test_noise_is_seeded():
+    spec = DepthNoiseSpec()
+    depth = tilted_plane_depth(0.9, 0.3)
+    a = apply_depth_noise(depth, intr=INTR, camera=CameraSpec(), spec=spec, rng=np.random.default_rng(5))
+    b = apply_depth_noise(depth, intr=INTR, camera=CameraSpec(), spec=spec, rng=np.random.default_rng(5))
+    c = apply_depth_noise(depth, intr=INTR, camera=CameraSpec(), spec=spec, rng=np.random.default_rng(6))
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+def test_fast_normal_sampler_moments():
+    x = standard_normal_fast(np.random.default_rng(0), (1_000_000,))
+    assert abs(x.mean()) < 0.005 and abs(x.std() - 1) < 0.005
+
+
+def test_rgb_noise_sigma_and_switch():
+    rgb = np.full((120, 160, 3), 128, np.uint8)
+    noisy = apply_rgb_noise(rgb, spec=RgbNoiseSpec(sigma=3.0), rng=np.random.default_rng(0))
+    assert noisy.dtype == np.uint8
+    assert abs((noisy.astype(float) - 128).std() - 3.0) < 0.1
+    assert apply_rgb_noise(rgb, spec=RgbNoiseSpec(enabled=False), rng=np.random.default_rng(0)) is rgb
