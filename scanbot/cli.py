@@ -23,16 +23,39 @@ def _parser() -> argparse.ArgumentParser:
     )
     scan.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
     scan.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    cal = sub.add_parser("calibrate", help="hand-eye calibration from a simulated ChArUco board")
+    cal.add_argument("scenario", type=Path)
+    cal.add_argument("--out", type=Path, required=True, help="output directory (handeye.json)")
+    cal.add_argument(
+        "--method", default=None, help="tsai, park, horaud, andreff or daniilidis (default: scenario's)"
+    )
+    cal.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd")
+    cal.add_argument("--seed", type=int, default=None)
+
+    rec = sub.add_parser("reconstruct", help="calibrate, scan and fuse the keyframes into one object cloud")
+    rec.add_argument("scenario", type=Path)
+    rec.add_argument("--out", type=Path, required=True, help="output directory (reconstruction.ply/.json)")
+    rec.add_argument("--scan", type=Path, default=None, help="an existing scan directory (default: scan now)")
+    rec.add_argument("--handeye", type=Path, default=None, help="a handeye.json (default: calibrate, cached)")
+    rec.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd")
+    rec.add_argument("--seed", type=int, default=None)
+    rec.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
+
+
+def _check_rrd(path: Path | None) -> None:
+    from scanbot.errors import ScanbotError
+
+    if path is not None and path.suffix != ".rrd":
+        raise ScanbotError(f"--rerun {path} must end in .rrd")
 
 
 def _cmd_scan(args: argparse.Namespace) -> int:
     from scanbot.config import load_scenario
-    from scanbot.errors import ScanbotError
     from scanbot.pipeline import run_scan
 
-    if args.rerun is not None and args.rerun.suffix != ".rrd":
-        raise ScanbotError(f"--rerun {args.rerun} must end in .rrd")
+    _check_rrd(args.rerun)
     scenario = load_scenario(args.scenario, seed=args.seed)
     summary = run_scan(scenario, args.out, rerun_path=args.rerun, progress=not args.quiet)
     for warning in summary.warnings:
@@ -46,12 +69,65 @@ def _cmd_scan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from scanbot.config import load_scenario
+    from scanbot.pipeline import run_calibrate
+
+    _check_rrd(args.rerun)
+    scenario = load_scenario(args.scenario, seed=args.seed)
+    result = run_calibrate(scenario, args.out, method=args.method, rerun_path=args.rerun)
+    for note in result.notes:
+        print(f"note: {note}", file=sys.stderr)
+    data = result.to_dict()
+    print(
+        f"hand-eye calibration of '{scenario.name}': {data['poses_used']} poses used, {data['poses_skipped']} skipped"
+    )
+    print(f"{'method':<12}{'error mm':>10}{'error deg':>11}")
+    for name, m in data["methods"].items():
+        mark = " <- used" if name == result.method else ""
+        print(f"{name:<12}{m['error_translation_mm']:>10.3f}{m['error_rotation_deg']:>11.4f}{mark}")
+    print(f"-> {args.out / 'handeye.json'}")
+    return 0
+
+
+def _cmd_reconstruct(args: argparse.Namespace) -> int:
+    from scanbot.config import load_scenario
+    from scanbot.pipeline import run_reconstruct
+
+    _check_rrd(args.rerun)
+    scenario = load_scenario(args.scenario, seed=args.seed)
+    report, notes = run_reconstruct(
+        scenario,
+        args.out,
+        scan_dir=args.scan,
+        handeye_path=args.handeye,
+        rerun_path=args.rerun,
+        progress=not args.quiet,
+    )
+    for note in notes:
+        print(f"note: {note}", file=sys.stderr)
+    cam = report["camera_pose_error"]
+    print(
+        f"reconstruction of '{scenario.name}': {len(report['keyframes_used'])} keyframes, {report['points']} points, "
+        f"mean surface distance {report['mean_surface_distance_mm']:.3f} mm (p95 {report['p95_surface_distance_mm']:.3f}), "
+        f"completeness@2mm {report['completeness_2mm']:.3f}"
+    )
+    print(
+        f"camera pose error, FK only: {cam['before_icp']['mean_translation_mm']:.2f} mm / "
+        f"{cam['before_icp']['mean_rotation_deg']:.3f} deg; after ICP: {cam['after_icp']['mean_translation_mm']:.2f} mm / "
+        f"{cam['after_icp']['mean_rotation_deg']:.3f} deg; {report['reconstruction_time_s']:.2f} s"
+    )
+    print(f"-> {args.out / 'reconstruction.ply'}, {args.out / 'reconstruction.json'}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from scanbot.errors import ScanbotError
 
     try:
-        return {"scan": _cmd_scan}[args.command](args)
+        commands = {"scan": _cmd_scan, "calibrate": _cmd_calibrate, "reconstruct": _cmd_reconstruct}
+        return commands[args.command](args)
     except ScanbotError as exc:
         print(f"scanbot: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -150,6 +150,68 @@ class RobotSpec:
 
 
 @dataclass(frozen=True)
+class BoardSpec:
+    """ChArUco calibration board lying on the table (cv2.aruco.CharucoBoard)."""
+
+    squares_xy: tuple[int, int] = (7, 5)
+    square_m: float = 0.04
+    marker_m: float = 0.03
+    dictionary: str = "DICT_5X5_100"
+    center_xy_m: tuple[float, float] = (0.5, 0.0)
+    yaw_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class CalibrationSpec:
+    """Hand-eye calibration: the arm visits ``poses`` random views of the board (tilted up to
+    ``max_tilt_deg`` from vertical, rolled up to ``max_roll_deg`` about the optical axis) and
+    cv2.calibrateHandEye solves AX = XB with ``method``.
+
+    The rest of the pipeline uses the estimate, or the truth when ``use_truth``; ``inject_error``
+    is composed onto whichever is used (T_tool_cam @ inject_error), for sweeps.
+    """
+
+    board: BoardSpec = BoardSpec()
+    poses: int = 15
+    method: str = "park"
+    distance_range_m: tuple[float, float] = (0.38, 0.55)
+    max_tilt_deg: float = 35.0
+    max_roll_deg: float = 60.0
+    settle_s: float = 0.4
+    min_corners: int = 8
+    use_truth: bool = False
+    inject_error: PoseSpec = PoseSpec()
+
+
+@dataclass(frozen=True)
+class SegmentationSpec:
+    """Object segmentation by colour: HSV thresholds (OpenCV ranges: H 0-179, S and V 0-255), or
+    null for the automatic default (Otsu on V, the bright component nearest the image centre)."""
+
+    hsv_low: tuple[int, int, int] | None = None
+    hsv_high: tuple[int, int, int] | None = None
+    min_pixels: int = 50
+
+
+@dataclass(frozen=True)
+class ReconstructionSpec:
+    """Multi-view reconstruction from the keyframes (paper §2.1)."""
+
+    refine: bool = True
+    bilateral_diameter_px: int = 7  # depth pre-filter (KinectFusion's bilateral); 0 = off
+    bilateral_sigma_depth_m: float = 0.006
+    bilateral_sigma_space_px: float = 3.5
+    mask_erosion_px: int = 1
+    icp_inlier_ratio: float = 0.8
+    icp_min_improvement: float = 0.1  # relative RMSE drop needed to accept a correction
+    icp_max_iterations: int = 30
+    voxel_m: float = 0.0015
+    sor_neighbors: int = 20
+    sor_std_ratio: float = 2.0
+    normal_radius_m: float = 0.006
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str = "default"
     seed: int = 0
@@ -160,6 +222,9 @@ class Scenario:
     encoders: EncoderSpec = EncoderSpec()
     trajectory: TrajectorySpec = TrajectorySpec()
     robot: RobotSpec = RobotSpec()
+    calibration: CalibrationSpec = CalibrationSpec()
+    segmentation: SegmentationSpec = SegmentationSpec()
+    reconstruction: ReconstructionSpec = ReconstructionSpec()
 
     @property
     def target(self) -> ObjectSpec:
@@ -176,6 +241,31 @@ class Scenario:
 
     def replace(self, **changes: Any) -> Scenario:
         return dataclasses.replace(self, **changes)
+
+    def scan_fingerprint(self) -> str:
+        """Hash of what a scan depends on (not calibration, segmentation or reconstruction)."""
+        d = self.to_dict()
+        keys = ("seed", "objects", "table", "camera", "noise", "encoders", "trajectory", "robot")
+        return hashlib.sha256(json.dumps({k: d[k] for k in keys}, sort_keys=True).encode()).hexdigest()[:16]
+
+    def calibration_fingerprint(self) -> str:
+        """Hash of what a hand-eye calibration depends on (not the objects or the scan path)."""
+        keys = ("seed", "table", "camera", "noise", "encoders", "robot")
+        d = self.to_dict()
+        blob = {k: d[k] for k in keys}
+        blob["calibration"] = {
+            k: v for k, v in d["calibration"].items() if k not in ("use_truth", "inject_error")
+        }
+        return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()[:16]
+
+
+HANDEYE_METHODS = ("tsai", "park", "horaud", "andreff", "daniilidis")
+
+
+def _aruco():
+    import cv2
+
+    return cv2.aruco
 
 
 # ---------------------------------------------------------------------------------------------
@@ -359,6 +449,57 @@ def _check_semantics(s: Scenario, source: str) -> None:
     _require(r.damping_ratio > 0, source, "'robot.damping_ratio' must be positive")
     _require(0 < r.timestep_s <= 0.01, source, "'robot.timestep_s' must be within (0, 0.01]")
     _require(len(s.objects) >= 1, source, "'objects' must list at least one object")
+    cal = s.calibration
+    _require(
+        cal.method in HANDEYE_METHODS,
+        source,
+        f"'calibration.method' must be one of {', '.join(HANDEYE_METHODS)}, got '{cal.method}'",
+    )
+    _require(cal.poses >= 3, source, "'calibration.poses' must be at least 3 (AX = XB needs 3 views)")
+    lo, hi = cal.distance_range_m
+    _require(0 < lo <= hi, source, "'calibration.distance_range_m' must be [low, high] with 0 < low <= high")
+    _require(
+        0 <= cal.max_tilt_deg < 80 and 0 <= cal.max_roll_deg <= 180,
+        source,
+        "'calibration.max_tilt_deg' must be within [0, 80) and 'calibration.max_roll_deg' within [0, 180]",
+    )
+    b = cal.board
+    _require(
+        b.squares_xy[0] >= 3 and b.squares_xy[1] >= 3,
+        source,
+        "'calibration.board.squares_xy' must be at least [3, 3]",
+    )
+    _require(
+        0 < b.marker_m < b.square_m,
+        source,
+        "'calibration.board.marker_m' must be positive and smaller than 'calibration.board.square_m'",
+    )
+    _require(
+        b.dictionary.startswith("DICT_") and hasattr(_aruco(), b.dictionary),
+        source,
+        f"'calibration.board.dictionary' must name a cv2.aruco dictionary such as DICT_5X5_100, got '{b.dictionary}'",
+    )
+    seg = s.segmentation
+    _require(
+        (seg.hsv_low is None) == (seg.hsv_high is None),
+        source,
+        "'segmentation.hsv_low' and 'segmentation.hsv_high' must be given together (or both null)",
+    )
+    if seg.hsv_low is not None:
+        _require(
+            all(0 <= v <= m for v, m in zip(seg.hsv_low + seg.hsv_high, (179, 255, 255) * 2, strict=True)),
+            source,
+            "'segmentation.hsv_low/high' must lie within H 0..179, S 0..255, V 0..255",
+        )
+    rc = s.reconstruction
+    _require(
+        0.1 <= rc.icp_inlier_ratio <= 1.0, source, "'reconstruction.icp_inlier_ratio' must be within [0.1, 1]"
+    )
+    _require(
+        rc.voxel_m > 0 and rc.normal_radius_m > 0,
+        source,
+        "'reconstruction.voxel_m' and 'reconstruction.normal_radius_m' must be positive",
+    )
     for i, o in enumerate(s.objects):
         _require(all(0 <= v <= 1 for v in o.rgb), source, f"'objects[{i}].rgb' must be within [0, 1]")
     _require(all(0 <= v <= 1 for v in s.table.rgb), source, "'table.rgb' must be within [0, 1]")

@@ -26,3 +26,11 @@ class ScanError(ScanbotError):
 
 class OutputError(ScanbotError):
     """An output location cannot be used (for example it holds a different result)."""
+
+
+class CalibrationError(ScanbotError):
+    """Hand-eye calibration cannot be solved (for example too few usable board views)."""
+
+
+class ReconstructionError(ScanbotError):
+    """No usable object points in any keyframe."""

@@ -3,19 +3,48 @@ outputs atomically."""
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import open3d as o3d
 from tqdm import tqdm
 
 from scanbot import __version__
+from scanbot.calibration import (
+    HandEyeResult,
+    T_tool_cam_for_pipeline,
+    calibrate,
+    load_handeye,
+    pose_error,
+    write_handeye,
+)
 from scanbot.config import Scenario
+from scanbot.errors import OutputError, ScanbotError
+from scanbot.evaluation.surface import (
+    aligned_surface_distance_m,
+    completeness,
+    surface_distance_m,
+    visible_surface_samples,
+)
 from scanbot.kinematics import ur5
-from scanbot.models import load_mesh
+from scanbot.models import get_model, load_mesh
+from scanbot.perception.reconstruct import Reconstruction, reconstruct
+from scanbot.perception.segment import mask_iou
 from scanbot.robot_description import JOINT_NAMES
-from scanbot.scan_io import DEPTH_SCALE_M, SCAN_FORMAT, ScanWriter, check_output_dir
+from scanbot.scan_io import (
+    DEPTH_SCALE_M,
+    SCAN_FORMAT,
+    ScanRecord,
+    ScanWriter,
+    check_output_dir,
+    load_scan,
+    write_json_atomic,
+)
 from scanbot.sim.scan import Frame, Scanner
 from scanbot.sim.world import TABLE_THICKNESS_M, World
 from scanbot.viz.rerun_log import RerunLog
@@ -26,7 +55,7 @@ def scan_header(scenario: Scenario, scanner: Scanner) -> dict:
     return {
         "format": SCAN_FORMAT,
         "scanbot_version": __version__,
-        "fingerprint": scenario.fingerprint(),
+        "fingerprint": scenario.scan_fingerprint(),
         "scenario": scenario.name,
         "seed": scenario.seed,
         "config": scenario.to_dict(),
@@ -90,7 +119,7 @@ def run_scan(
 ) -> ScanSummary:
     """Simulate the scan and write it to ``out_dir`` (see scan_io for the layout)."""
     out_dir = Path(out_dir)
-    check_output_dir(out_dir, marker="scan.json", fingerprint=scenario.fingerprint(), what="scan")
+    check_output_dir(out_dir, marker="scan.json", fingerprint=scenario.scan_fingerprint(), what="scan")
     start = time.perf_counter()
     scanner = Scanner(scenario)
     world = scanner.world
@@ -130,3 +159,248 @@ def run_scan(
         rerun_path=Path(rerun_path) if rerun_path else None,
         warnings=warnings,
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# Calibration
+
+
+def run_calibrate(
+    scenario: Scenario, out_dir: Path, *, method: str | None = None, rerun_path: Path | None = None
+) -> HandEyeResult:
+    """Simulate the board views, solve the hand-eye transform, write ``out_dir/handeye.json``."""
+    result = calibrate(scenario, method=method)
+    if rerun_path:
+        with RerunLog(rerun_path, recording_name=f"calibrate-{scenario.name}-{scenario.seed}") as rlog:
+            log_calibration(rlog, scenario, result)
+    write_handeye(result, out_dir)
+    return result
+
+
+def ensure_handeye(scenario: Scenario, cache_dir: Path) -> tuple[dict, str]:
+    """The calibration for this scenario: ``cache_dir/handeye.json`` when it matches the
+    scenario's calibration fingerprint, else computed and stored there. Returns (data, source)."""
+    path = Path(cache_dir) / "handeye.json"
+    cached = load_handeye(path)
+    if cached is not None and cached.get("fingerprint") == scenario.calibration_fingerprint():
+        return cached, f"cached {path}"
+    result = calibrate(scenario)
+    write_handeye(result, cache_dir)
+    return result.to_dict(), f"computed, stored in {path}"
+
+
+# ---------------------------------------------------------------------------------------------
+# Reconstruction
+
+RECONSTRUCTION_FORMAT = "scanbot-reconstruction/1"
+
+
+def _pose_error_stats(errors: list[tuple[float, float]]) -> dict:
+    e = np.asarray(errors, dtype=float).reshape(-1, 2)
+    return {
+        "mean_translation_mm": float(e[:, 0].mean()),
+        "max_translation_mm": float(e[:, 0].max()),
+        "mean_rotation_deg": float(e[:, 1].mean()),
+        "max_rotation_deg": float(e[:, 1].max()),
+    }
+
+
+def reconstruction_report(
+    rec: Reconstruction, frames: dict[int, Frame], scan: ScanRecord, *, T_tool_cam: np.ndarray
+) -> dict:
+    """Ground-truth figures of a reconstruction (metres in, mm / deg out)."""
+    target = scan.meta["objects"][scan.meta["target_instance_id"] - 1]
+    mesh = load_mesh(get_model(target["model"]))
+    T_base_obj = np.asarray(target["T_base_obj_gt"])
+    dist = surface_distance_m(mesh, T_base_obj, rec.points_base)
+    aligned = aligned_surface_distance_m(mesh, T_base_obj, rec.points_base)
+    used = [frames[s.index] for s in rec.steps]
+    visible = visible_surface_samples(mesh, T_base_obj, [f.T_base_cam_gt for f in used], scan.intrinsics)
+    per_frame, before, after = [], [], []
+    for step in rec.steps:
+        gt = frames[step.index]
+        e0 = pose_error(step.T_base_cam_fk, gt.T_base_cam_gt)
+        e1 = pose_error(step.T_base_cam_refined, gt.T_base_cam_gt)
+        before.append(e0)
+        after.append(e1)
+        per_frame.append(
+            {
+                "index": step.index,
+                "object_pixels": step.points,
+                "segmentation_iou": mask_iou(step.mask, gt.mask == scan.meta["target_instance_id"]),
+                "icp_rmse_mm": None if step.icp_rmse_m is None else step.icp_rmse_m * 1000,
+                "icp_iterations": step.icp_iterations,
+                "icp_accepted": step.icp_accepted,
+                "camera_error_before_icp": {"translation_mm": e0[0], "rotation_deg": e0[1]},
+                "camera_error_after_icp": {"translation_mm": e1[0], "rotation_deg": e1[1]},
+                "time_s": step.time_s,
+            }
+        )
+    return {
+        "points": len(rec.points_base),
+        "mean_surface_distance_mm": float(dist.mean() * 1000),
+        "p95_surface_distance_mm": float(np.quantile(dist, 0.95) * 1000),
+        "aligned_mean_surface_distance_mm": float(aligned.mean() * 1000),
+        "completeness_2mm": completeness(visible, rec.points_base, 0.002),
+        "segmentation_iou_mean": float(np.mean([f["segmentation_iou"] for f in per_frame])),
+        "camera_pose_error": {"before_icp": _pose_error_stats(before), "after_icp": _pose_error_stats(after)},
+        "time_per_frame_s": float(np.mean([s.time_s for s in rec.steps])),
+        "T_tool_cam_used": T_tool_cam.tolist(),
+        "per_frame": per_frame,
+        "skipped": rec.skipped,
+    }
+
+
+def _reconstruction_fingerprint(scenario: Scenario, scan_fp: str, handeye: dict) -> str:
+    blob = {
+        "scan": scan_fp,
+        "handeye": handeye.get("fingerprint"),
+        "T_tool_cam": handeye["T_tool_cam"],
+        "segmentation": scenario.to_dict()["segmentation"],
+        "reconstruction": scenario.to_dict()["reconstruction"],
+        "use_truth": scenario.calibration.use_truth,
+        "inject_error": scenario.to_dict()["calibration"]["inject_error"],
+    }
+    return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _check_reconstruct_dir(out_dir: Path, scan_given: bool) -> None:
+    if not out_dir.exists():
+        return
+    if not out_dir.is_dir():
+        raise OutputError(f"--out {out_dir} is a file, not a directory: choose another path")
+    allowed = {"calibration", "reconstruction.json", "reconstruction.ply"} | (
+        set() if scan_given else {"scan"}
+    )
+    foreign = sorted(
+        p.name for p in out_dir.iterdir() if p.name not in allowed and not p.name.startswith(".")
+    )
+    if foreign:
+        raise OutputError(
+            f"--out {out_dir} holds files that are not a reconstruction's ({', '.join(foreign[:4])}): "
+            "choose an empty or new directory"
+        )
+
+
+def run_reconstruct(
+    scenario: Scenario,
+    out_dir: Path,
+    *,
+    scan_dir: Path | None = None,
+    handeye_path: Path | None = None,
+    rerun_path: Path | None = None,
+    progress: bool = True,
+) -> tuple[dict, list[str]]:
+    """Calibrate (cached), scan (unless given), reconstruct; write reconstruction.ply/.json."""
+    out_dir = Path(out_dir)
+    _check_reconstruct_dir(out_dir, scan_dir is not None)
+    notes: list[str] = []
+    if handeye_path is not None:
+        handeye = load_handeye(handeye_path)
+        if handeye is None:
+            raise ScanbotError(
+                f"--handeye {handeye_path} is not a handeye.json written by 'scanbot calibrate'"
+            )
+        handeye_source = str(handeye_path)
+    else:
+        handeye, handeye_source = ensure_handeye(scenario, out_dir / "calibration")
+    notes.append(f"hand-eye calibration: {handeye_source}")
+    T_tool_cam = T_tool_cam_for_pipeline(scenario, handeye)
+
+    if scan_dir is None:
+        scan_dir = out_dir / "scan"
+        existing = load_scan(scan_dir) if (scan_dir / "scan.json").is_file() else None
+        if existing is None or existing.meta.get("fingerprint") != scenario.scan_fingerprint():
+            run_scan(scenario, scan_dir, progress=progress)
+        else:
+            notes.append(f"reusing the scan in {scan_dir}")
+    scan = load_scan(scan_dir)
+    if scan.meta.get("fingerprint") != scenario.scan_fingerprint():
+        notes.append(f"the scan in {scan_dir} was made with other scan settings than {scenario.name}")
+    fingerprint = _reconstruction_fingerprint(scenario, scan.meta["fingerprint"], handeye)
+    previous = out_dir / "reconstruction.json"
+    if previous.is_file():
+        try:
+            old = json.loads(previous.read_text()).get("fingerprint")
+        except (json.JSONDecodeError, AttributeError):
+            old = None
+        if old != fingerprint:
+            raise OutputError(
+                f"--out {out_dir} already holds a different reconstruction (fingerprint {old}, this one is "
+                f"{fingerprint}): choose another --out or delete the directory"
+            )
+
+    t0 = time.perf_counter()
+    frames = {i: scan.load_frame(i) for i in scan.meta["keyframes"]}
+    load_s = time.perf_counter() - t0
+    rlog = (
+        RerunLog(rerun_path, recording_name=f"reconstruct-{scenario.name}-{scenario.seed}")
+        if rerun_path
+        else None
+    )
+    try:
+        if rlog:
+            rlog.log_table(scenario.table.center_xy_m, scenario.table.size_xy_m, TABLE_THICKNESS_M)
+            for o in scan.meta["objects"]:
+                info = get_model(o["model"])
+                rlog.log_object(
+                    o["instance_id"],
+                    info.name,
+                    load_mesh(info),
+                    np.asarray(o["T_base_obj_gt"]),
+                    (0.8, 0.8, 0.8),
+                )
+        t0 = time.perf_counter()
+        rec = reconstruct(
+            frames.values(),
+            intr=scan.intrinsics,
+            T_tool_cam=T_tool_cam,
+            spec=scenario.reconstruction,
+            segmentation=scenario.segmentation,
+            on_step=(lambda step, model: rlog.log_reconstruction_step(step, model)) if rlog else None,
+        )
+        reconstruct_s = time.perf_counter() - t0
+        report = reconstruction_report(rec, frames, scan, T_tool_cam=T_tool_cam)
+        report = {
+            "format": RECONSTRUCTION_FORMAT,
+            "fingerprint": fingerprint,
+            "scenario": scenario.name,
+            "seed": scenario.seed,
+            "scan_dir": str(scan_dir),
+            "refine": scenario.reconstruction.refine,
+            "handeye": {
+                "source": handeye_source,
+                "method": handeye.get("method"),
+                "use_truth": scenario.calibration.use_truth,
+                "error_translation_mm": handeye.get("error_translation_mm"),
+                "error_rotation_deg": handeye.get("error_rotation_deg"),
+            },
+            "keyframes_used": [s.index for s in rec.steps],
+            "load_time_s": load_s,
+            "reconstruction_time_s": reconstruct_s,
+            **report,
+        }
+        out_dir.mkdir(parents=True, exist_ok=True)
+        tmp_ply = out_dir / f".reconstruction.tmp-{os.getpid()}.ply"
+        if not o3d.io.write_point_cloud(str(tmp_ply), rec.to_point_cloud(), write_ascii=False):
+            raise OutputError(f"could not write {tmp_ply}")
+        os.replace(tmp_ply, out_dir / "reconstruction.ply")
+        write_json_atomic(out_dir / "reconstruction.json", report)
+    except BaseException:
+        if rlog:
+            rlog.close(keep=False)
+        raise
+    if rlog:
+        rlog.close()
+    return report, notes + rec.skipped
+
+
+def log_calibration(rlog: RerunLog, scenario: Scenario, result: HandEyeResult) -> None:
+    world_T_board = None
+    for v in result.views:
+        if v.skipped is None:
+            world_T_board = v.T_base_tool @ result.T_tool_cam_true @ v.T_cam_board
+            break
+    rlog.log_board(scenario.calibration.board, world_T_board)
+    for v in result.views:
+        rlog.log_calibration_view(v, scenario.camera, result.T_tool_cam)

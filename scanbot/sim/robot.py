@@ -48,6 +48,11 @@ class RobotSim:
             self._t_log.append(float(self.data.time))
             self._q_log.append(self.q_true())
 
+    def forward(self) -> None:
+        """Recompute positions (after the camera mount was moved) for rendering."""
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+
     def q_at(self, t_s: float) -> np.ndarray:
         """True joint angles at time t_s (linear interpolation of the physics log)."""
         t_s = min(max(t_s, self._t_log[0]), self._t_log[-1])

@@ -10,7 +10,6 @@ from collections.abc import Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
 from scanbot.config import Scenario
@@ -99,8 +98,7 @@ class Scanner:
                 for i, t_img in enumerate(self.times_s):
                     robot.step_until(float(t_img), q_ref)
                     vibration.apply(robot.model, robot.time_s)
-                    mujoco.mj_kinematics(robot.model, robot.data)
-                    mujoco.mj_camlight(robot.model, robot.data)
+                    robot.forward()
                     rgb, depth, mask = renderer.render(robot.data)
                     frame = Frame(
                         index=i,

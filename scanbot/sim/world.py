@@ -6,10 +6,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import mujoco
 import numpy as np
 
-from scanbot.config import PoseSpec, Scenario
+from scanbot.config import BoardSpec, PoseSpec, Scenario
 from scanbot.geometry.camera import Intrinsics, convert_camera_axes
 from scanbot.geometry.se3 import make_T, quat_wxyz_from_R, rpy_to_R, transform_points
 from scanbot.models import ModelInfo, get_model, load_mesh
@@ -58,6 +59,7 @@ class World:
     camera_id: int
     tool_body_id: int
     geom_instance: np.ndarray  # per geom: instance id of its object, 0 for everything else
+    T_base_board: np.ndarray | None = None  # ChArUco board frame (OpenCV board axes), if placed
 
     @property
     def target(self) -> PlacedObject:
@@ -74,7 +76,8 @@ def resting_pose(
     return make_T(R, np.array([xy_m[0], xy_m[1], -z_min]))
 
 
-def build_world(scenario: Scenario) -> World:
+def build_world(scenario: Scenario, *, with_objects: bool = True, with_board: bool = False) -> World:
+    """Compile the world. The calibration world has the board and no objects."""
     spec = mujoco.MjSpec.from_string(urdf_text_for_simulation())
     spec.modelname = "scanbot_ur5"
     spec.option.timestep = scenario.robot.timestep_s
@@ -97,7 +100,8 @@ def build_world(scenario: Scenario) -> World:
         act.set_to_position(kp=kp, dampratio=scenario.robot.damping_ratio)
 
     _add_table_and_lights(spec, scenario)
-    objects = _add_objects(spec, scenario)
+    objects = _add_objects(spec, scenario) if with_objects else []
+    T_base_board = add_charuco_board(spec, scenario.calibration.board) if with_board else None
 
     intr = intrinsics_of(scenario)
     T_tool_cam = pose_spec_to_T(scenario.camera.T_tool_cam)
@@ -127,6 +131,7 @@ def build_world(scenario: Scenario) -> World:
         camera_id=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME),
         tool_body_id=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, TOOL_LINK),
         geom_instance=geom_instance,
+        T_base_board=T_base_board,
     )
 
 
@@ -180,3 +185,94 @@ def _add_objects(spec: mujoco.MjSpec, scenario: Scenario) -> list[PlacedObject]:
         )
         placed.append(PlacedObject(info=info, instance_id=i + 1, body_name=body_name, T_base_obj=T_base_obj))
     return placed
+
+
+BOARD_PX_PER_M = 4000  # texture resolution: 160 px per 40 mm square
+BOARD_MARGIN_M = 0.02  # white quiet zone around the squares, which marker detection needs
+
+
+def charuco_board(spec: BoardSpec) -> cv2.aruco.CharucoBoard:
+    dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, spec.dictionary))
+    return cv2.aruco.CharucoBoard(tuple(spec.squares_xy), spec.square_m, spec.marker_m, dictionary)
+
+
+def board_texture(spec: BoardSpec) -> np.ndarray:
+    """The printed board with its margin, (H, W) uint8, row 0 at the board's top (OpenCV y = 0)."""
+    w_m = spec.squares_xy[0] * spec.square_m + 2 * BOARD_MARGIN_M
+    h_m = spec.squares_xy[1] * spec.square_m + 2 * BOARD_MARGIN_M
+    size = (round(w_m * BOARD_PX_PER_M), round(h_m * BOARD_PX_PER_M))
+    return charuco_board(spec).generateImage(size, marginSize=round(BOARD_MARGIN_M * BOARD_PX_PER_M))
+
+
+def add_charuco_board(spec: mujoco.MjSpec, board: BoardSpec) -> np.ndarray:
+    """A textured 2 mm plate on the table; returns T_base_board (origin at the squares' outer
+    corner where OpenCV's board frame starts, x along the columns, y along the rows, z into the
+    table)."""
+    image = board_texture(board)
+    tex = spec.add_texture(
+        name="charuco",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        width=image.shape[1],
+        height=image.shape[0],
+        nchannel=3,
+    )
+    # MuJoCo's texture rows run from v = 0 upward: store the image bottom row first
+    tex.data = np.ascontiguousarray(np.repeat(np.flipud(image)[..., None], 3, axis=2)).tobytes()
+    mat = spec.add_material(name="charuco")
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "charuco"
+    w = board.squares_xy[0] * board.square_m
+    h = board.squares_xy[1] * board.square_m
+    hw, hh = w / 2 + BOARD_MARGIN_M, h / 2 + BOARD_MARGIN_M
+    top = np.array([[-hw, -hh, 0.0], [hw, -hh, 0.0], [hw, hh, 0.0], [-hw, hh, 0.0]])
+    mesh = spec.add_mesh(name="charuco_plate")
+    mesh.uservert = np.vstack([top, top - [0.0, 0.0, 0.002]]).flatten().tolist()
+    mesh.userface = [
+        0,
+        1,
+        2,
+        0,
+        2,
+        3,
+        4,
+        6,
+        5,
+        4,
+        7,
+        6,
+        0,
+        4,
+        5,
+        0,
+        5,
+        1,
+        1,
+        5,
+        6,
+        1,
+        6,
+        2,
+        2,
+        6,
+        7,
+        2,
+        7,
+        3,
+        3,
+        7,
+        4,
+        3,
+        4,
+        0,
+    ]
+    mesh.usertexcoord = [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0] * 2
+    T_base_plate = make_T(
+        rpy_to_R(np.radians([0.0, 0.0, board.yaw_deg])), np.array([*board.center_xy_m, 0.0005])
+    )
+    body = spec.worldbody.add_body(
+        name="charuco_board", pos=T_base_plate[:3, 3], quat=quat_wxyz_from_R(T_base_plate[:3, :3])
+    )
+    body.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_MESH, meshname="charuco_plate", material="charuco", rgba=[1, 1, 1, 1]
+    )
+    T_plate_board = np.array([[1.0, 0, 0, -w / 2], [0, -1.0, 0, h / 2], [0, 0, -1.0, 0], [0, 0, 0, 1.0]])
+    return T_base_plate @ T_plate_board

@@ -170,3 +170,86 @@ class RerunLog:
                 transform_points(T_base_cam, context_points_cam), radii=0.002, colors=(150, 150, 160)
             ),
         )
+
+    # -- calibration --------------------------------------------------------------------------
+
+    def log_board(self, board_spec, T_base_board: np.ndarray | None) -> None:
+        """The ChArUco board as a textured quad at its pose (the true one when known)."""
+        from scanbot.sim.world import BOARD_MARGIN_M, board_texture
+
+        if T_base_board is None:
+            return
+        image = board_texture(board_spec)
+        w = board_spec.squares_xy[0] * board_spec.square_m
+        h = board_spec.squares_xy[1] * board_spec.square_m
+        m = BOARD_MARGIN_M
+        corners = np.array([[-m, -m, 0], [w + m, -m, 0], [w + m, h + m, 0], [-m, h + m, 0]], dtype=float)
+        self.rec.log("world/board", _transform(T_base_board, BASE_FRAME, "board"), static=True)
+        self.rec.log(
+            "world/board/plate",
+            rr.CoordinateFrame("board"),
+            rr.Mesh3D(
+                vertex_positions=corners,
+                triangle_indices=[[0, 1, 2], [0, 2, 3]],
+                vertex_texcoords=[[0, 0], [1, 0], [1, 1], [0, 1]],
+                albedo_texture=np.repeat(image[..., None], 3, axis=2),
+            ),
+            static=True,
+        )
+
+    def log_calibration_view(self, view, camera_spec, T_tool_cam_est: np.ndarray) -> None:
+        """One board view: the image with its detected corners, and the camera where the
+        estimated hand-eye transform puts it (frustum) beside the true one."""
+        self.rec.set_time("calibration_view", sequence=view.index)
+        self.rec.log(
+            "world/calibration/camera", _transform(view.T_base_tool @ T_tool_cam_est, BASE_FRAME, "calib_cam")
+        )
+        self.rec.log(
+            "world/calibration/camera/image",
+            rr.Pinhole(
+                focal_length=camera_spec.fx,
+                width=camera_spec.width,
+                height=camera_spec.height,
+                camera_xyz=rr.ViewCoordinates.RDF,
+                parent_frame="calib_cam",
+                child_frame="calib_cam_image",
+                image_plane_distance=0.08,
+            ),
+        )
+        self.rec.log(
+            "world/calibration/camera/image/rgb",
+            rr.CoordinateFrame("calib_cam_image"),
+            rr.Image(view.rgb).compress(jpeg_quality=90),
+        )
+        if view.corners_px is not None:
+            self.rec.log(
+                "world/calibration/camera/image/corners",
+                rr.CoordinateFrame("calib_cam_image"),
+                rr.Points2D(
+                    view.corners_px, radii=3.0, colors=(0, 220, 80), labels=[str(i) for i in view.corner_ids]
+                ),
+            )
+        else:
+            self.rec.log("world/calibration/camera/image/corners", rr.Clear(recursive=False))
+        self.rec.log(
+            "world/calibration/status",
+            rr.TextLog(
+                view.skipped or f"{len(view.corner_ids)} corners, rms {view.reprojection_rms_px:.3f} px"
+            ),
+        )
+
+    # -- reconstruction -----------------------------------------------------------------------
+
+    def log_reconstruction_step(self, step, model_points_base: np.ndarray) -> None:
+        """Raw (FK only) and ICP-refined clouds of one keyframe, and the reconstruction so far."""
+        self.rec.set_time("keyframe", sequence=step.index)
+        for name, pts, color in (
+            ("raw_fk", step.raw_points_base, (230, 60, 60)),
+            ("refined", step.refined_points_base, (60, 200, 90)),
+            ("model", model_points_base, (200, 200, 210)),
+        ):
+            self.rec.log(
+                f"world/reconstruction/{name}",
+                rr.CoordinateFrame(BASE_FRAME),
+                rr.Points3D(pts, radii=0.0008, colors=color),
+            )

@@ -83,7 +83,7 @@ def test_keyframes_are_evenly_spaced():
 def test_scan_directory_round_trip(tiny_scan_dir, tiny):
     scan = load_scan(tiny_scan_dir)
     meta = scan.meta
-    assert meta["fingerprint"] == tiny.fingerprint()
+    assert meta["fingerprint"] == tiny.scan_fingerprint()
     assert len(meta["frames"]) == tiny.trajectory.frames
     assert [f["index"] for f in meta["frames"] if f["keyframe"]] == meta["keyframes"]
     assert np.allclose(np.asarray(meta["intrinsics"]["K"]), scan.intrinsics.K)

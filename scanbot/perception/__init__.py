@@ -1,0 +1,1 @@
+"""Perception: object segmentation, trimmed ICP, multi-view reconstruction."""

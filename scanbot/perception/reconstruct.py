@@ -1,0 +1,168 @@
+"""Multi-view reconstruction of the object in the base frame (paper §2.1).
+
+Per keyframe: segment the object by colour, smooth the depth with an edge-preserving bilateral
+filter (as KinectFusion does: Newcombe et al., ISMAR 2011; without it the sensor noise, about as
+large as the point spacing, biases ICP by millimetres), back-project with K, place in the base frame with
+FK(encoders) . T_tool_cam; refine with trimmed ICP (target: the accumulated reconstruction,
+source: the new frame); merge, voxel-grid filter and remove statistical outliers. Normals point
+outward: each frame's are turned toward the camera that saw them and carried through the merge.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import open3d as o3d
+
+from scanbot.config import ReconstructionSpec, SegmentationSpec
+from scanbot.errors import ReconstructionError
+from scanbot.geometry.camera import Intrinsics
+from scanbot.geometry.se3 import transform_points
+from scanbot.kinematics import ur5
+from scanbot.perception.icp import trimmed_icp
+from scanbot.perception.segment import segment_object
+from scanbot.sim.scan import Frame
+
+
+@dataclass
+class FrameStep:
+    """What happened to one keyframe."""
+
+    index: int
+    points: int
+    T_base_cam_fk: np.ndarray  # FK(encoders) . T_tool_cam
+    T_base_cam_refined: np.ndarray  # after the ICP correction
+    icp_rmse_m: float | None
+    icp_iterations: int
+    icp_accepted: bool
+    mask: np.ndarray
+    time_s: float
+    raw_points_base: np.ndarray = field(repr=False, default=None)
+    refined_points_base: np.ndarray = field(repr=False, default=None)
+
+
+@dataclass
+class Reconstruction:
+    points_base: np.ndarray  # (N, 3)
+    normals_base: np.ndarray  # (N, 3), outward
+    steps: list[FrameStep]
+    skipped: list[str]
+
+    def to_point_cloud(self) -> o3d.geometry.PointCloud:
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(self.points_base))
+        pcd.normals = o3d.utility.Vector3dVector(self.normals_base)
+        return pcd
+
+
+def filter_depth(depth_m: np.ndarray, spec: ReconstructionSpec) -> np.ndarray:
+    """Bilateral filter of a z-depth image (H, W) float32 metres; holes stay holes, and the depth
+    range kernel keeps object and background apart at silhouettes."""
+    if spec.bilateral_diameter_px <= 0:
+        return depth_m
+    smooth = cv2.bilateralFilter(
+        depth_m, spec.bilateral_diameter_px, spec.bilateral_sigma_depth_m, spec.bilateral_sigma_space_px
+    )
+    return np.where(depth_m > 0, smooth, np.float32(0.0)).astype(np.float32)
+
+
+def _frame_cloud(
+    points_base: np.ndarray, camera_base: np.ndarray, spec: ReconstructionSpec
+) -> o3d.geometry.PointCloud:
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_base))
+    pcd = pcd.voxel_down_sample(spec.voxel_m)
+    if len(pcd.points) > spec.sor_neighbors:  # flying pixels at the silhouette, before ICP sees them
+        pcd, _ = pcd.remove_statistical_outlier(spec.sor_neighbors, spec.sor_std_ratio)
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=spec.normal_radius_m, max_nn=30))
+    pcd.orient_normals_towards_camera_location(camera_base)
+    return pcd
+
+
+def reconstruct(
+    frames: Iterable[Frame],
+    *,
+    intr: Intrinsics,
+    T_tool_cam: np.ndarray,
+    spec: ReconstructionSpec,
+    segmentation: SegmentationSpec,
+    on_step: Callable[[FrameStep, np.ndarray], None] | None = None,
+) -> Reconstruction:
+    """Fuse the given frames (the keyframes). ``on_step(step, model_points)`` is called after
+    each merged frame (for Rerun). Raises ReconstructionError when no frame has object points."""
+    kin = ur5()
+    model: o3d.geometry.PointCloud | None = None
+    steps: list[FrameStep] = []
+    skipped: list[str] = []
+    for frame in frames:
+        t0 = time.perf_counter()
+        mask = segment_object(frame.rgb, frame.depth_m, segmentation)
+        if spec.mask_erosion_px > 0:  # silhouette pixels mix object and background depth
+            size = 2 * spec.mask_erosion_px + 1
+            mask = cv2.erode(mask.astype(np.uint8), np.ones((size, size), np.uint8)).astype(bool)
+        if mask.sum() < segmentation.min_pixels:
+            skipped.append(f"frame {frame.index}: empty segmentation ({int(mask.sum())} pixels), skipped")
+            continue
+        T_base_cam = kin.fk(frame.joints_rad) @ T_tool_cam
+        raw = transform_points(T_base_cam, intr.depth_to_points(filter_depth(frame.depth_m, spec), mask))
+        cloud = _frame_cloud(raw, T_base_cam[:3, 3], spec)
+        correction = np.eye(4)
+        rmse, iterations = None, 0
+        if model is not None and spec.refine and len(cloud.points) >= 6:
+            result = trimmed_icp(
+                np.asarray(cloud.points),
+                np.asarray(model.points),
+                np.asarray(model.normals),
+                inlier_ratio=spec.icp_inlier_ratio,
+                max_iterations=spec.icp_max_iterations,
+            )
+            rmse, iterations = result.rmse_m, result.iterations
+            # Keep the encoder pose unless ICP explains the data clearly better: on a clean pose
+            # ICP only fits noise, and those small fits accumulate as drift.
+            if result.rmse_m < (1.0 - spec.icp_min_improvement) * result.initial_rmse_m:
+                correction = result.T_target_source
+                cloud.transform(correction)
+        model = cloud if model is None else _merge(model, cloud, spec)
+        step = FrameStep(
+            index=frame.index,
+            points=int(mask.sum()),
+            T_base_cam_fk=T_base_cam,
+            T_base_cam_refined=correction @ T_base_cam,
+            icp_rmse_m=rmse,
+            icp_iterations=iterations,
+            icp_accepted=bool(not np.array_equal(correction, np.eye(4))),
+            mask=mask,
+            time_s=time.perf_counter() - t0,
+            raw_points_base=raw,
+            refined_points_base=transform_points(correction, raw),
+        )
+        steps.append(step)
+        if on_step is not None:
+            on_step(step, np.asarray(model.points))
+    if model is None:
+        raise ReconstructionError(
+            "no keyframe holds object pixels after segmentation: check 'segmentation' (hsv_low/high) "
+            "or that the scan sees the object"
+        )
+    t0 = time.perf_counter()
+    carried = np.asarray(model.normals).copy()
+    model.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=spec.normal_radius_m, max_nn=30))
+    normals = np.asarray(model.normals)
+    flip = (normals * carried).sum(1) < 0  # agree with the camera-facing normals carried through
+    normals[flip] *= -1
+    if steps:
+        steps[-1].time_s += time.perf_counter() - t0
+    return Reconstruction(np.asarray(model.points).copy(), normals.copy(), steps, skipped)
+
+
+def _merge(
+    model: o3d.geometry.PointCloud, cloud: o3d.geometry.PointCloud, spec: ReconstructionSpec
+) -> o3d.geometry.PointCloud:
+    merged = (model + cloud).voxel_down_sample(spec.voxel_m)
+    if len(merged.points) > spec.sor_neighbors:
+        merged, _ = merged.remove_statistical_outlier(spec.sor_neighbors, spec.sor_std_ratio)
+    normals = np.asarray(merged.normals)
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    return merged

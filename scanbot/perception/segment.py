@@ -1,0 +1,42 @@
+"""Object segmentation by pixel colour, as the paper does it (its objects contrast with the
+background): HSV thresholds from the scenario, or an automatic default."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from scanbot.config import SegmentationSpec
+
+MIN_OTSU_CONTRAST = 40  # V levels between the two Otsu classes; below it the frame shows no object
+
+
+def segment_object(rgb: np.ndarray, depth_m: np.ndarray, spec: SegmentationSpec) -> np.ndarray:
+    """Boolean mask (H, W) of the object: the largest connected component of object colour (the
+    scan aims at the object; table and floor are dark), restricted to pixels with depth. Depth
+    holes split the object at steps and edges, so components are taken on colour alone."""
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    if spec.hsv_low is not None:
+        colour = cv2.inRange(hsv, np.array(spec.hsv_low, np.uint8), np.array(spec.hsv_high, np.uint8)) > 0
+    else:
+        value = hsv[..., 2]
+        threshold, _ = cv2.threshold(value, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+        bright = value > threshold
+        if not bright.any() or bright.all():
+            return np.zeros(value.shape, bool)
+        if float(value[bright].mean()) - float(value[~bright].mean()) < MIN_OTSU_CONTRAST:
+            return np.zeros(value.shape, bool)
+        colour = bright
+    mask = cv2.morphologyEx(colour.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n <= 1:
+        return np.zeros(mask.shape, bool)
+    largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    if stats[largest, cv2.CC_STAT_AREA] < spec.min_pixels:
+        return np.zeros(mask.shape, bool)
+    return (labels == largest) & (depth_m > 0)
+
+
+def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
+    union = np.logical_or(a, b).sum()
+    return float(np.logical_and(a, b).sum() / union) if union else 1.0
