@@ -204,6 +204,7 @@ class ReconstructionSpec:
     mask_erosion_px: int = 1
     icp_inlier_ratio: float = 0.8
     icp_min_improvement: float = 0.1  # relative RMSE drop needed to accept a correction
+    anchor: str = "mean"  # where the ICP-consistent result sits: "mean" of the FK poses, or "first" frame
     icp_max_iterations: int = 30
     voxel_m: float = 0.0015
     sor_neighbors: int = 20

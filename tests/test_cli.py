@@ -121,3 +121,89 @@ def test_output_directory_with_other_files_is_refused(tmp_path, capsys):
 def test_negative_seed_is_refused(tmp_path, capsys):
     code, text = run_cli([write_scenario(tmp_path, TINY), "--out", tmp_path / "o", "--seed", "-1"], capsys)
     assert code == 2 and "non-negative integer" in text
+
+
+SMALL_RUN = tiny_with(
+    camera={"width": 320, "height": 240, "fx": 285.15, "fy": 285.15},
+    calibration={"poses": 6},
+    trajectory={"frames": 6, "keyframes": 6},
+)
+
+
+def verify_rrd(path: Path) -> None:
+    import subprocess
+    import sys
+
+    rerun = Path(sys.executable).parent / "rerun"
+    result = subprocess.run(
+        [str(rerun), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr
+
+
+def test_calibrate_and_reconstruct_end_to_end(tmp_path, capsys):
+    scenario = write_scenario(tmp_path, SMALL_RUN)
+    code = main(
+        ["calibrate", str(scenario), "--out", str(tmp_path / "cal"), "--rerun", str(tmp_path / "cal.rrd")]
+    )
+    text = capsys.readouterr().out
+    assert code == 0, text
+    handeye = json.loads((tmp_path / "cal" / "handeye.json").read_text())
+    for key in ("T_tool_cam", "method", "per_pose", "error_translation_mm", "error_rotation_deg", "methods"):
+        assert key in handeye
+    assert "daniilidis" in text and "<- used" in text
+    verify_rrd(tmp_path / "cal.rrd")
+
+    out = tmp_path / "rec"
+    args = [
+        "reconstruct",
+        str(scenario),
+        "--out",
+        str(out),
+        "--handeye",
+        str(tmp_path / "cal" / "handeye.json"),
+        "--rerun",
+        str(tmp_path / "rec.rrd"),
+        "--quiet",
+    ]
+    assert main(args) == 0, capsys.readouterr().err
+    report = json.loads((out / "reconstruction.json").read_text())
+    for key in (
+        "mean_surface_distance_mm",
+        "p95_surface_distance_mm",
+        "completeness_2mm",
+        "camera_pose_error",
+        "time_per_frame_s",
+        "per_frame",
+    ):
+        assert key in report
+    assert report["mean_surface_distance_mm"] < 1.0
+    assert (out / "reconstruction.ply").stat().st_size > 1000
+    verify_rrd(tmp_path / "rec.rrd")
+    # the same run again reuses the scan and replaces the result; no staging files remain
+    assert main(args) == 0
+    assert "reusing the scan" in capsys.readouterr().err
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
+
+
+def test_reconstruct_bad_inputs(tmp_path, capsys):
+    scenario = write_scenario(tmp_path, SMALL_RUN)
+    bad = tmp_path / "handeye.json"
+    bad.write_text("{}")
+    code = main(
+        ["reconstruct", str(scenario), "--out", str(tmp_path / "r1"), "--handeye", str(bad), "--quiet"]
+    )
+    assert code == 2 and "not a handeye.json" in capsys.readouterr().err
+    foreign = tmp_path / "r2"
+    foreign.mkdir()
+    (foreign / "thesis.tex").write_text("x")
+    code = main(["reconstruct", str(scenario), "--out", str(foreign), "--quiet"])
+    assert code == 2 and "not a reconstruction's" in capsys.readouterr().err
+
+
+def test_reconstruct_with_nothing_segmented_exits_2(tmp_path, capsys):
+    data = tiny_with(**SMALL_RUN, segmentation={"hsv_low": [0, 0, 0], "hsv_high": [0, 0, 1]})
+    code = main(["reconstruct", str(write_scenario(tmp_path, data)), "--out", str(tmp_path / "r"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "no keyframe holds object pixels" in err
+    assert not (tmp_path / "r" / "reconstruction.json").exists()

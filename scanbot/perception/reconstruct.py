@@ -147,6 +147,12 @@ def reconstruct(
             "or that the scan sees the object"
         )
     t0 = time.perf_counter()
+    if spec.refine and spec.anchor == "mean" and len(steps) > 1:
+        G = _mean_anchor(steps, np.asarray(model.points).mean(axis=0))
+        model.transform(G)
+        for step in steps:
+            step.T_base_cam_refined = G @ step.T_base_cam_refined
+            step.refined_points_base = transform_points(G, step.refined_points_base)
     carried = np.asarray(model.normals).copy()
     model.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=spec.normal_radius_m, max_nn=30))
     normals = np.asarray(model.normals)
@@ -155,6 +161,30 @@ def reconstruct(
     if steps:
         steps[-1].time_s += time.perf_counter() - t0
     return Reconstruction(np.asarray(model.points).copy(), normals.copy(), steps, skipped)
+
+
+def _mean_anchor(steps: list[FrameStep], centre_base: np.ndarray) -> np.ndarray:
+    """Global transform G that puts the ICP-consistent reconstruction where the FK poses put it
+    on average, instead of where the first frame alone put it.
+
+    ICP makes the frames agree with the first one, so that frame's pose error (calibration,
+    latency, vibration) would move the whole result. Each frame's correction C_i = T_refined
+    T_fk^-1 is expressed about the object centre c; G undoes their mean (chordal mean of the
+    rotations, mean of the translations), which averages the errors of all frames.
+    """
+    rotations, translations = [], []
+    for step in steps:
+        C = step.T_base_cam_refined @ np.linalg.inv(step.T_base_cam_fk)
+        rotations.append(C[:3, :3])
+        translations.append(C[:3, :3] @ centre_base + C[:3, 3] - centre_base)  # motion of c
+    U, _, Vt = np.linalg.svd(np.mean(rotations, axis=0))
+    R_mean = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    t_mean = np.mean(translations, axis=0)
+    # mean correction M: p -> R_mean (p - c) + c + t_mean; G = M^-1
+    M = np.eye(4)
+    M[:3, :3] = R_mean
+    M[:3, 3] = centre_base + t_mean - R_mean @ centre_base
+    return np.linalg.inv(M)
 
 
 def _merge(

@@ -1,0 +1,127 @@
+"""Segmentation and multi-view reconstruction on simulated scans."""
+
+import numpy as np
+import pytest
+
+from scanbot.config import SegmentationSpec
+from scanbot.errors import ReconstructionError
+from scanbot.evaluation.surface import aligned_surface_distance_m, surface_distance_m
+from scanbot.models import load_mesh
+from scanbot.perception.reconstruct import reconstruct
+from scanbot.perception.segment import mask_iou, segment_object
+from scanbot.sim.scan import Scanner
+from tests.conftest import tiny_scenario
+
+CLEAN = {
+    "noise": {
+        "depth": {
+            "axial": False,
+            "lateral": False,
+            "quantization": False,
+            "edge_dropout": False,
+            "grazing_dropout": False,
+        },
+        "rgb": {"enabled": False},
+    },
+    "encoders": {"noise": False, "quantization": False, "latency": False, "vibration": False},
+}
+SMALL = {"width": 320, "height": 240, "fx": 285.15, "fy": 285.15}
+
+
+@pytest.fixture(scope="module")
+def clean_scan():
+    scenario = tiny_scenario(camera=SMALL, trajectory={"frames": 8, "keyframes": 8}, **CLEAN)
+    scanner = Scanner(scenario)
+    return scenario, scanner.world, list(scanner.frames())
+
+
+def test_automatic_segmentation_matches_the_ground_truth_mask(clean_scan):
+    _, world, frames = clean_scan
+    for f in frames:
+        mask = segment_object(f.rgb, f.depth_m, SegmentationSpec())
+        assert mask_iou(mask, f.mask == world.target.instance_id) > 0.8
+
+
+def test_hsv_thresholds_and_empty_frames(clean_scan):
+    _, world, frames = clean_scan
+    f = frames[0]
+    white = SegmentationSpec(hsv_low=(0, 0, 180), hsv_high=(179, 60, 255))
+    assert mask_iou(segment_object(f.rgb, f.depth_m, white), f.mask == world.target.instance_id) > 0.8
+    table_only = np.full_like(f.rgb, 60)
+    assert not segment_object(table_only, f.depth_m, SegmentationSpec()).any()
+
+
+def test_noise_free_reconstruction_lies_on_the_mesh(clean_scan):
+    scenario, world, frames = clean_scan
+    rec = reconstruct(
+        frames,
+        intr=world.intrinsics,
+        T_tool_cam=world.T_tool_cam,
+        spec=scenario.reconstruction,
+        segmentation=scenario.segmentation,
+    )
+    dist = surface_distance_m(load_mesh(world.target.info), world.target.T_base_obj, rec.points_base)
+    assert len(rec.steps) == len(frames) and not rec.skipped
+    assert np.quantile(dist, 0.95) < 0.5e-3
+    # normals point outward: away from the object's interior, toward where the cameras were
+    centre = world.target.T_base_obj[:3, 3]
+    outward = ((rec.points_base - centre) * rec.normals_base).sum(1) > 0
+    assert outward.mean() > 0.8
+    # with perfect poses ICP has nothing to correct
+    assert not any(step.icp_accepted for step in rec.steps)
+
+
+def test_icp_corrects_a_vibration_misalignment():
+    """Vibration moves each frame differently, so the FK-only frames disagree; ICP must make
+    them agree (shape error after the best rigid fit) and bring them closer to the truth."""
+    scenario = tiny_scenario(
+        camera=SMALL,
+        trajectory={"frames": 8, "keyframes": 8},
+        noise=CLEAN["noise"],
+        encoders={
+            **CLEAN["encoders"],
+            "vibration": True,
+            "vibration_amplitude_m": 0.0015,
+            "vibration_amplitude_deg": 0.2,
+        },
+    )
+    scanner = Scanner(scenario)
+    frames = list(scanner.frames())
+    world = scanner.world
+    mesh = load_mesh(world.target.info)
+    results = {}
+    for refine in (False, True):
+        rec = reconstruct(
+            frames,
+            intr=world.intrinsics,
+            T_tool_cam=world.T_tool_cam,
+            spec=scenario.reconstruction.__class__(refine=refine),
+            segmentation=scenario.segmentation,
+        )
+        results[refine] = (
+            surface_distance_m(mesh, world.target.T_base_obj, rec.points_base).mean(),
+            aligned_surface_distance_m(mesh, world.target.T_base_obj, rec.points_base).mean(),
+        )
+    assert results[True][0] < 0.7 * results[False][0]
+    assert results[True][1] < 0.3 * results[False][1]
+
+
+def test_empty_frames_are_skipped_and_all_empty_fails(clean_scan):
+    scenario, world, frames = clean_scan
+    blank = frames[1].__class__(**{**frames[1].__dict__, "rgb": np.full_like(frames[1].rgb, 50)})
+    rec = reconstruct(
+        [frames[0], blank, frames[2]],
+        intr=world.intrinsics,
+        T_tool_cam=world.T_tool_cam,
+        spec=scenario.reconstruction,
+        segmentation=scenario.segmentation,
+    )
+    assert len(rec.steps) == 2 and "empty segmentation" in rec.skipped[0]
+    with pytest.raises(ReconstructionError, match="no keyframe holds object pixels"):
+        reconstruct(
+            [blank],
+            intr=world.intrinsics,
+            T_tool_cam=world.T_tool_cam,
+            spec=scenario.reconstruction,
+            segmentation=scenario.segmentation,
+        )
