@@ -41,6 +41,17 @@ def _parser() -> argparse.ArgumentParser:
     rec.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd")
     rec.add_argument("--seed", type=int, default=None)
     rec.add_argument("--quiet", action="store_true", help="no progress bar")
+    run = sub.add_parser(
+        "run", help="the main job: calibrate, scan, reconstruct, estimate (single and multi view)"
+    )
+    run.add_argument("scenario", type=Path)
+    run.add_argument("--out", type=Path, required=True, help="output directory (results.json and the stages)")
+    run.add_argument(
+        "--estimators", default=None, help="comma-separated, e.g. pca,ppf (default: the scenario's)"
+    )
+    run.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd")
+    run.add_argument("--seed", type=int, default=None)
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
 
@@ -121,12 +132,40 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from scanbot.config import load_scenario
+    from scanbot.estimators import parse_estimator_list
+    from scanbot.pipeline import results_table, run_main
+
+    _check_rrd(args.rerun)
+    names = parse_estimator_list(args.estimators) if args.estimators is not None else None
+    scenario = load_scenario(args.scenario, seed=args.seed)
+    payload, notes = run_main(
+        scenario, args.out, estimators=names, rerun_path=args.rerun, progress=not args.quiet
+    )
+    for note in notes:
+        print(f"note: {note}", file=sys.stderr)
+    rec = payload["reconstruction"]
+    print(
+        f"'{scenario.name}' (seed {scenario.seed}), object {payload['object']}: reconstruction of {rec['points']} points, "
+        f"mean surface distance {rec['mean_surface_distance_mm']:.3f} mm; single view = keyframe {payload['single_frame']}"
+    )
+    print(results_table(payload))
+    print(f"-> {args.out / 'results.json'}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from scanbot.errors import ScanbotError
 
     try:
-        commands = {"scan": _cmd_scan, "calibrate": _cmd_calibrate, "reconstruct": _cmd_reconstruct}
+        commands = {
+            "scan": _cmd_scan,
+            "calibrate": _cmd_calibrate,
+            "reconstruct": _cmd_reconstruct,
+            "run": _cmd_run,
+        }
         return commands[args.command](args)
     except ScanbotError as exc:
         print(f"scanbot: error: {exc}", file=sys.stderr)

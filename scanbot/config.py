@@ -213,6 +213,15 @@ class ReconstructionSpec:
 
 
 @dataclass(frozen=True)
+class EstimationSpec:
+    """Which estimators ``scanbot run`` runs, and the single-view frame (null = the middle
+    keyframe)."""
+
+    estimators: tuple[str, ...] = ("pca", "ppf")
+    single_keyframe: int | None = None
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str = "default"
     seed: int = 0
@@ -226,6 +235,7 @@ class Scenario:
     calibration: CalibrationSpec = CalibrationSpec()
     segmentation: SegmentationSpec = SegmentationSpec()
     reconstruction: ReconstructionSpec = ReconstructionSpec()
+    estimation: EstimationSpec = EstimationSpec()
 
     @property
     def target(self) -> ObjectSpec:

@@ -25,6 +25,15 @@ from scanbot.calibration import (
 )
 from scanbot.config import Scenario
 from scanbot.errors import OutputError, ScanbotError
+from scanbot.estimators import (
+    Estimate,
+    ModelCloud,
+    Observation,
+    get_estimator,
+    model_cloud,
+    parse_estimator_list,
+)
+from scanbot.evaluation.metrics import pose_errors
 from scanbot.evaluation.surface import (
     aligned_surface_distance_m,
     completeness,
@@ -33,7 +42,7 @@ from scanbot.evaluation.surface import (
 )
 from scanbot.kinematics import ur5
 from scanbot.models import get_model, load_mesh
-from scanbot.perception.reconstruct import Reconstruction, reconstruct
+from scanbot.perception.reconstruct import Reconstruction, frame_view, reconstruct
 from scanbot.perception.segment import mask_iou
 from scanbot.robot_description import JOINT_NAMES
 from scanbot.scan_io import (
@@ -264,7 +273,7 @@ def _reconstruction_fingerprint(scenario: Scenario, scan_fp: str, handeye: dict)
     return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _check_reconstruct_dir(out_dir: Path, scan_given: bool) -> None:
+def _check_reconstruct_dir(out_dir: Path, scan_given: bool, *, extra: set[str] = frozenset()) -> None:
     if not out_dir.exists():
         return
     if not out_dir.is_dir():
@@ -282,6 +291,16 @@ def _check_reconstruct_dir(out_dir: Path, scan_given: bool) -> None:
         )
 
 
+@dataclass
+class ReconstructionStage:
+    report: dict
+    notes: list[str]
+    reconstruction: Reconstruction
+    frames: dict[int, Frame]
+    scan: ScanRecord
+    T_tool_cam: np.ndarray
+
+
 def run_reconstruct(
     scenario: Scenario,
     out_dir: Path,
@@ -294,6 +313,34 @@ def run_reconstruct(
     """Calibrate (cached), scan (unless given), reconstruct; write reconstruction.ply/.json."""
     out_dir = Path(out_dir)
     _check_reconstruct_dir(out_dir, scan_dir is not None)
+    rlog = (
+        RerunLog(rerun_path, recording_name=f"reconstruct-{scenario.name}-{scenario.seed}")
+        if rerun_path
+        else None
+    )
+    try:
+        stage = reconstruction_stage(
+            scenario, out_dir, scan_dir=scan_dir, handeye_path=handeye_path, rlog=rlog, progress=progress
+        )
+    except BaseException:
+        if rlog:
+            rlog.close(keep=False)
+        raise
+    if rlog:
+        rlog.close()
+    return stage.report, stage.notes
+
+
+def reconstruction_stage(
+    scenario: Scenario,
+    out_dir: Path,
+    *,
+    scan_dir: Path | None = None,
+    handeye_path: Path | None = None,
+    rlog: RerunLog | None = None,
+    progress: bool = True,
+) -> ReconstructionStage:
+    """The work of ``run_reconstruct``, logging into an open recording if given."""
     notes: list[str] = []
     if handeye_path is not None:
         handeye = load_handeye(handeye_path)
@@ -333,66 +380,54 @@ def run_reconstruct(
     t0 = time.perf_counter()
     frames = {i: scan.load_frame(i) for i in scan.meta["keyframes"]}
     load_s = time.perf_counter() - t0
-    rlog = (
-        RerunLog(rerun_path, recording_name=f"reconstruct-{scenario.name}-{scenario.seed}")
-        if rerun_path
-        else None
-    )
-    try:
-        if rlog:
-            rlog.log_table(scenario.table.center_xy_m, scenario.table.size_xy_m, TABLE_THICKNESS_M)
-            for o in scan.meta["objects"]:
-                info = get_model(o["model"])
-                rlog.log_object(
-                    o["instance_id"],
-                    info.name,
-                    load_mesh(info),
-                    np.asarray(o["T_base_obj_gt"]),
-                    (0.8, 0.8, 0.8),
-                )
-        t0 = time.perf_counter()
-        rec = reconstruct(
-            frames.values(),
-            intr=scan.intrinsics,
-            T_tool_cam=T_tool_cam,
-            spec=scenario.reconstruction,
-            segmentation=scenario.segmentation,
-            on_step=(lambda step, model: rlog.log_reconstruction_step(step, model)) if rlog else None,
-        )
-        reconstruct_s = time.perf_counter() - t0
-        report = reconstruction_report(rec, frames, scan, T_tool_cam=T_tool_cam)
-        report = {
-            "format": RECONSTRUCTION_FORMAT,
-            "fingerprint": fingerprint,
-            "scenario": scenario.name,
-            "seed": scenario.seed,
-            "scan_dir": str(scan_dir),
-            "refine": scenario.reconstruction.refine,
-            "handeye": {
-                "source": handeye_source,
-                "method": handeye.get("method"),
-                "use_truth": scenario.calibration.use_truth,
-                "error_translation_mm": handeye.get("error_translation_mm"),
-                "error_rotation_deg": handeye.get("error_rotation_deg"),
-            },
-            "keyframes_used": [s.index for s in rec.steps],
-            "load_time_s": load_s,
-            "reconstruction_time_s": reconstruct_s,
-            **report,
-        }
-        out_dir.mkdir(parents=True, exist_ok=True)
-        tmp_ply = out_dir / f".reconstruction.tmp-{os.getpid()}.ply"
-        if not o3d.io.write_point_cloud(str(tmp_ply), rec.to_point_cloud(), write_ascii=False):
-            raise OutputError(f"could not write {tmp_ply}")
-        os.replace(tmp_ply, out_dir / "reconstruction.ply")
-        write_json_atomic(out_dir / "reconstruction.json", report)
-    except BaseException:
-        if rlog:
-            rlog.close(keep=False)
-        raise
     if rlog:
-        rlog.close()
-    return report, notes + rec.skipped
+        rlog.log_table(scenario.table.center_xy_m, scenario.table.size_xy_m, TABLE_THICKNESS_M)
+        for o in scan.meta["objects"]:
+            info = get_model(o["model"])
+            rlog.log_object(
+                o["instance_id"],
+                info.name,
+                load_mesh(info),
+                np.asarray(o["T_base_obj_gt"]),
+                (0.8, 0.8, 0.8),
+            )
+    t0 = time.perf_counter()
+    rec = reconstruct(
+        frames.values(),
+        intr=scan.intrinsics,
+        T_tool_cam=T_tool_cam,
+        spec=scenario.reconstruction,
+        segmentation=scenario.segmentation,
+        on_step=(lambda step, model: rlog.log_reconstruction_step(step, model)) if rlog else None,
+    )
+    reconstruct_s = time.perf_counter() - t0
+    report = reconstruction_report(rec, frames, scan, T_tool_cam=T_tool_cam)
+    report = {
+        "format": RECONSTRUCTION_FORMAT,
+        "fingerprint": fingerprint,
+        "scenario": scenario.name,
+        "seed": scenario.seed,
+        "scan_dir": str(scan_dir),
+        "refine": scenario.reconstruction.refine,
+        "handeye": {
+            "source": handeye_source,
+            "method": handeye.get("method"),
+            "use_truth": scenario.calibration.use_truth,
+            "error_translation_mm": handeye.get("error_translation_mm"),
+            "error_rotation_deg": handeye.get("error_rotation_deg"),
+        },
+        "keyframes_used": [s.index for s in rec.steps],
+        "load_time_s": load_s,
+        "reconstruction_time_s": reconstruct_s,
+        **report,
+    }
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tmp_ply = out_dir / f".reconstruction.tmp-{os.getpid()}.ply"
+    if not o3d.io.write_point_cloud(str(tmp_ply), rec.to_point_cloud(), write_ascii=False):
+        raise OutputError(f"could not write {tmp_ply}")
+    os.replace(tmp_ply, out_dir / "reconstruction.ply")
+    write_json_atomic(out_dir / "reconstruction.json", report)
+    return ReconstructionStage(report, notes + rec.skipped, rec, frames, scan, T_tool_cam)
 
 
 def log_calibration(rlog: RerunLog, scenario: Scenario, result: HandEyeResult) -> None:
@@ -404,3 +439,141 @@ def log_calibration(rlog: RerunLog, scenario: Scenario, result: HandEyeResult) -
     rlog.log_board(scenario.calibration.board, world_T_board)
     for v in result.views:
         rlog.log_calibration_view(v, scenario.camera, result.T_tool_cam)
+
+
+# ---------------------------------------------------------------------------------------------
+# The main job: estimators, single view and multi view, judged against the ground truth
+
+RESULTS_FORMAT = "scanbot-results/1"
+
+
+def _single_keyframe(scenario: Scenario, keyframes: list[int]) -> int:
+    if scenario.estimation.single_keyframe is not None:
+        return scenario.estimation.single_keyframe
+    return keyframes[len(keyframes) // 2]
+
+
+def observations(
+    stage: ReconstructionStage, scenario: Scenario
+) -> tuple[dict[str, Observation | None], dict]:
+    """``single``: one keyframe's cloud (as the reconstruction processes it); ``multi``: the
+    reconstruction. A single frame with no object pixels gives None (no estimate)."""
+    keyframes = stage.scan.meta["keyframes"]
+    index = _single_keyframe(scenario, keyframes)
+    frame = stage.frames.get(index) or stage.scan.load_frame(index)
+    view = frame_view(
+        frame,
+        intr=stage.scan.intrinsics,
+        T_tool_cam=stage.T_tool_cam,
+        spec=scenario.reconstruction,
+        segmentation=scenario.segmentation,
+    )
+    single = None
+    if view is not None:
+        cloud = view[3]
+        single = Observation(np.asarray(cloud.points), np.asarray(cloud.normals), "single", [index])
+    rec = stage.reconstruction
+    multi = Observation(rec.points_base, rec.normals_base, "multi", [s.index for s in rec.steps])
+    return {"single": single, "multi": multi}, {"single_frame": index}
+
+
+def _entry(estimate: Estimate, observation: Observation | None, T_gt: np.ndarray, model: ModelCloud) -> dict:
+    entry = {
+        "T_base_obj_gt": T_gt.tolist(),
+        "time_s": estimate.time_s,
+        "frames": [] if observation is None else observation.frames,
+        "points": 0 if observation is None else len(observation.points_base),
+        "candidates": len(estimate.candidates),
+    }
+    if estimate.best is None:
+        entry.update(
+            T_base_obj=None,
+            rot_err_deg=None,
+            trans_err_mm=None,
+            add_mm=None,
+            add_s_mm=None,
+            mssd_mm=None,
+            success=False,
+            no_estimate_reason=estimate.no_estimate_reason,
+        )
+    else:
+        entry["T_base_obj"] = estimate.best.tolist()
+        entry["score"] = estimate.candidates[0][1]
+        entry.update(pose_errors(estimate.best, T_gt, model.info, model.vertices).to_dict())
+    entry["details"] = estimate.details
+    return entry
+
+
+def run_main(
+    scenario: Scenario,
+    out_dir: Path,
+    *,
+    estimators: list[str] | None = None,
+    rerun_path: Path | None = None,
+    progress: bool = True,
+) -> tuple[dict, list[str]]:
+    """scan -> calibration (cached) -> reconstruction -> each estimator, single and multi view;
+    writes ``out_dir/results.json``."""
+    names = list(estimators or scenario.estimation.estimators)
+    parse_estimator_list(",".join(names))  # unknown names fail before any work
+    out_dir = Path(out_dir)
+    _check_reconstruct_dir(out_dir, False, extra={"results.json"})
+    rlog = RerunLog(rerun_path, recording_name=f"run-{scenario.name}-{scenario.seed}") if rerun_path else None
+    try:
+        stage = reconstruction_stage(scenario, out_dir, rlog=rlog, progress=progress)
+        target = stage.scan.meta["objects"][stage.scan.meta["target_instance_id"] - 1]
+        info = get_model(target["model"])
+        model = model_cloud(info)
+        T_gt = np.asarray(target["T_base_obj_gt"])
+        obs, extra = observations(stage, scenario)
+        results = {}
+        for name in names:
+            estimator = get_estimator(name)
+            results[name] = {}
+            for mode in ("single", "multi"):
+                if obs[mode] is None:
+                    est = Estimate(
+                        [], 0.0, f"keyframe {extra['single_frame']} has no object pixels after segmentation"
+                    )
+                else:
+                    est = estimator.estimate(obs[mode], model)
+                results[name][mode] = _entry(est, obs[mode], T_gt, model)
+                if rlog and est.best is not None:
+                    rlog.log_estimate(name, mode, load_mesh(info), est.best)
+        payload = {
+            "format": RESULTS_FORMAT,
+            "scenario": scenario.name,
+            "seed": scenario.seed,
+            "object": info.name,
+            "single_frame": extra["single_frame"],
+            "reconstruction": {
+                k: stage.report[k]
+                for k in ("points", "mean_surface_distance_mm", "p95_surface_distance_mm", "completeness_2mm")
+            },
+            "handeye": stage.report["handeye"],
+            "estimators": results,
+        }
+        write_json_atomic(out_dir / "results.json", payload)
+    except BaseException:
+        if rlog:
+            rlog.close(keep=False)
+        raise
+    if rlog:
+        rlog.close()
+    return payload, stage.notes
+
+
+def results_table(payload: dict) -> str:
+    """The printed summary: one row per estimator and mode."""
+    head = f"{'estimator':<10}{'mode':<8}{'rot err deg':>12}{'trans err mm':>14}{'ADD-S mm':>10}{'success':>9}{'time ms':>9}"
+    rows = [head, "-" * len(head)]
+    for name, modes in payload["estimators"].items():
+        for mode, r in modes.items():
+            if r["T_base_obj"] is None:
+                rows.append(f"{name:<10}{mode:<8}  no estimate: {r['no_estimate_reason']}")
+                continue
+            rows.append(
+                f"{name:<10}{mode:<8}{r['rot_err_deg']:>12.3f}{r['trans_err_mm']:>14.3f}{r['add_s_mm']:>10.3f}"
+                f"{'yes' if r['success'] else 'no':>9}{r['time_s'] * 1000:>9.1f}"
+            )
+    return "\n".join(rows)

@@ -69,6 +69,29 @@ def filter_depth(depth_m: np.ndarray, spec: ReconstructionSpec) -> np.ndarray:
     return np.where(depth_m > 0, smooth, np.float32(0.0)).astype(np.float32)
 
 
+def frame_view(
+    frame: Frame,
+    *,
+    intr: Intrinsics,
+    T_tool_cam: np.ndarray,
+    spec: ReconstructionSpec,
+    segmentation: SegmentationSpec,
+    kin=None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, o3d.geometry.PointCloud] | None:
+    """One frame's object: (mask, T_base_cam from FK(encoders) . T_tool_cam, raw points in the
+    base frame (N, 3), filtered cloud with camera-facing normals), or None when the
+    segmentation is empty. The single-view estimators see exactly this cloud."""
+    mask = segment_object(frame.rgb, frame.depth_m, segmentation)
+    if spec.mask_erosion_px > 0:  # silhouette pixels mix object and background depth
+        size = 2 * spec.mask_erosion_px + 1
+        mask = cv2.erode(mask.astype(np.uint8), np.ones((size, size), np.uint8)).astype(bool)
+    if mask.sum() < segmentation.min_pixels:
+        return None
+    T_base_cam = (kin or ur5()).fk(frame.joints_rad) @ T_tool_cam
+    raw = transform_points(T_base_cam, intr.depth_to_points(filter_depth(frame.depth_m, spec), mask))
+    return mask, T_base_cam, raw, _frame_cloud(raw, T_base_cam[:3, 3], spec)
+
+
 def _frame_cloud(
     points_base: np.ndarray, camera_base: np.ndarray, spec: ReconstructionSpec
 ) -> o3d.geometry.PointCloud:
@@ -98,16 +121,13 @@ def reconstruct(
     skipped: list[str] = []
     for frame in frames:
         t0 = time.perf_counter()
-        mask = segment_object(frame.rgb, frame.depth_m, segmentation)
-        if spec.mask_erosion_px > 0:  # silhouette pixels mix object and background depth
-            size = 2 * spec.mask_erosion_px + 1
-            mask = cv2.erode(mask.astype(np.uint8), np.ones((size, size), np.uint8)).astype(bool)
-        if mask.sum() < segmentation.min_pixels:
-            skipped.append(f"frame {frame.index}: empty segmentation ({int(mask.sum())} pixels), skipped")
+        view = frame_view(
+            frame, intr=intr, T_tool_cam=T_tool_cam, spec=spec, segmentation=segmentation, kin=kin
+        )
+        if view is None:
+            skipped.append(f"frame {frame.index}: empty segmentation, skipped")
             continue
-        T_base_cam = kin.fk(frame.joints_rad) @ T_tool_cam
-        raw = transform_points(T_base_cam, intr.depth_to_points(filter_depth(frame.depth_m, spec), mask))
-        cloud = _frame_cloud(raw, T_base_cam[:3, 3], spec)
+        mask, T_base_cam, raw, cloud = view
         correction = np.eye(4)
         rmse, iterations = None, 0
         if model is not None and spec.refine and len(cloud.points) >= 6:

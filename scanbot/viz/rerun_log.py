@@ -253,3 +253,38 @@ class RerunLog:
                 rr.CoordinateFrame(BASE_FRAME),
                 rr.Points3D(pts, radii=0.0008, colors=color),
             )
+
+    # -- estimates ----------------------------------------------------------------------------
+
+    ESTIMATE_COLORS = {
+        ("pca", "single"): (255, 150, 150),
+        ("pca", "multi"): (220, 40, 40),
+        ("ppf", "single"): (150, 180, 255),
+        ("ppf", "multi"): (40, 90, 230),
+        ("line2d", "single"): (255, 220, 120),
+        ("line2d", "multi"): (230, 170, 0),
+    }
+
+    def log_estimate(self, name: str, mode: str, mesh, T_base_obj: np.ndarray) -> None:
+        """The model drawn at an estimate, coloured by estimator and mode, labelled name/mode."""
+        frame = f"estimate_{name}_{mode}"
+        path = f"world/estimates/{name}/{mode}"
+        color = self.ESTIMATE_COLORS.get((name, mode), (200, 120, 255))
+        self.rec.log(path, _transform(T_base_obj, BASE_FRAME, frame), static=True)
+        self.rec.log(
+            f"{path}/mesh",
+            rr.CoordinateFrame(frame),
+            rr.Mesh3D(
+                vertex_positions=mesh.vertices,
+                triangle_indices=mesh.faces,
+                vertex_normals=mesh.vertex_normals,
+                albedo_factor=[c / 255 for c in color] + [0.6],
+            ),
+            static=True,
+        )
+        self.rec.log(
+            f"{path}/label",
+            rr.CoordinateFrame(frame),
+            rr.Points3D([[0.0, 0.0, 0.0]], labels=[f"{name}/{mode}"], colors=[color], radii=0.002),
+            static=True,
+        )

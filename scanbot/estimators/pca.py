@@ -1,0 +1,138 @@
+"""PCA pose estimation with the sign fix of the paper (its Fig. 2, Algorithm 1 and Table 1),
+refined by ICP.
+
+The principal axes of a cloud are defined up to sign. Algorithm 1 (GETSIGNPCA) points each axis
+toward the point with the largest absolute projection, and reports "undetermined" (-1) when the
+two extreme projections are equal; Table 1 then assembles the rotation from the determined axes,
+replacing an undetermined one by the cross product of the other two where it can. The same is
+done on the model cloud, and the coarse pose maps the model's PCA frame onto the scene's.
+
+Beyond the paper: an axis undetermined in either cloud has no sign the two clouds agree on (a
+symmetric model seen from one side is determined in the scene but not in the model), so the
+estimator also tries the half turns that flip such axes, refines every candidate by
+coarse-to-fine ICP, and ranks them by ICP fitness. The Table 1 pose is always the first candidate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from scanbot.estimators.base import Estimate, Estimator, ModelCloud, Observation, register
+from scanbot.estimators.refine import refine_pose
+from scanbot.geometry.se3 import inv_T, make_T
+
+UNDETERMINED = -1
+
+
+def get_sign_pca(r: np.ndarray, points_centred: np.ndarray, tolerance: float) -> np.ndarray | int:
+    """Algorithm 1. ``r`` (3,) a principal axis, ``points_centred`` (N, 3) mean-normalised.
+
+    Returns the axis pointing toward the largest absolute projection, or UNDETERMINED when
+    projMax and -projMin agree within ``tolerance`` (relative to their spread); the paper tests
+    exact equality, which noisy clouds never meet.
+    """
+    h = points_centred @ r
+    proj_max, proj_min = float(h.max()), float(h.min())
+    if abs(proj_max + proj_min) <= tolerance * (proj_max - proj_min):
+        return UNDETERMINED
+    if proj_max < -proj_min:
+        return -r
+    return r
+
+
+def table1_rotation(rx, ry, rz, sx, sy, sz) -> np.ndarray:
+    """Table 1: the rotation (columns) from the axes r* and the GETSIGNPCA results s*
+    (an array = determined, UNDETERMINED = -1). Every row ends in a cross product, so the
+    result is a proper rotation whatever signs the eigen-solver returned."""
+    ux, uy, uz = (isinstance(s, int) and s == UNDETERMINED for s in (sx, sy, sz))
+    x = rx if ux else sx
+    y = ry if uy else sy
+    z = rz if uz else sz
+    if not ux and not uy:
+        cols = (x, y, np.cross(x, y))  # rows 1 and 4 (z undetermined or not)
+    elif ux and not uy and not uz:
+        cols = (np.cross(y, z), y, z)  # row 2
+    elif not ux and uy and not uz:
+        cols = (x, np.cross(z, x), z)  # row 3
+    elif not ux and uy and uz:
+        cols = (x, y, np.cross(x, y))  # row 5
+    elif ux and not uy and uz:
+        cols = (x, y, np.cross(x, y))  # row 6
+    elif ux and uy and not uz:
+        cols = (np.cross(y, z), y, z)  # row 7
+    else:
+        cols = (x, y, np.cross(x, y))  # row 8: all undetermined
+    return np.column_stack(cols)
+
+
+def pca_frame(points: np.ndarray, tolerance: float) -> tuple[np.ndarray, tuple]:
+    """T (4, 4) of the cloud's PCA frame (origin at the mean, axes by Algorithm 1 / Table 1),
+    and the three GETSIGNPCA outcomes."""
+    mean = points.mean(axis=0)
+    centred = points - mean
+    eigval, eigvec = np.linalg.eigh(np.cov(centred.T))
+    rx, ry, rz = (eigvec[:, i] for i in np.argsort(eigval)[::-1])
+    signs = tuple(get_sign_pca(r, centred, tolerance) for r in (rx, ry, rz))
+    return make_T(table1_rotation(rx, ry, rz, *signs), mean), signs
+
+
+@register
+class PCAEstimator(Estimator):
+    name = "pca"
+    min_points = 30
+
+    def __init__(
+        self,
+        *,
+        sign_tolerance: float = 0.02,
+        icp: bool = True,
+        icp_distance_fractions: tuple[float, ...] = (0.15, 0.03),
+        flip_undetermined: bool = True,
+        good_fitness: float = 0.9,
+    ) -> None:
+        self.good_fitness = good_fitness
+        self.sign_tolerance = sign_tolerance
+        self.icp = icp
+        self.icp_distance_fractions = icp_distance_fractions
+        self.flip_undetermined = flip_undetermined
+
+    def _estimate(self, observation: Observation, model: ModelCloud) -> Estimate:
+        T_base_scene, scene_signs = pca_frame(observation.points_base, self.sign_tolerance)
+        T_obj_model, model_signs = pca_frame(model.points, self.sign_tolerance)
+        undetermined = [
+            isinstance(a, int) or isinstance(b, int) for a, b in zip(scene_signs, model_signs, strict=True)
+        ]
+        coarse = [T_base_scene @ inv_T(T_obj_model)]
+        if self.flip_undetermined:
+            for axis in (i for i, u in enumerate(undetermined) if u):
+                flip = np.diag([-1.0, -1.0, -1.0, 1.0])
+                flip[axis, axis] = 1.0  # a half turn about ``axis`` flips the other two
+                coarse.append(T_base_scene @ flip @ inv_T(T_obj_model))
+        details = {
+            "scene_axes_undetermined": [isinstance(s, int) for s in scene_signs],
+            "model_axes_undetermined": [isinstance(s, int) for s in model_signs],
+            "T_base_obj_coarse": coarse[0].tolist(),
+        }
+        if not self.icp:
+            return Estimate([(T, 1.0) for T in coarse], 0.0, details=details)
+        distances = tuple(f * model.info.diameter_m for f in self.icp_distance_fractions)
+        refined = []
+        for T in coarse:  # the flips only when the Table 1 pose does not fit
+            refined.append(
+                refine_pose(
+                    T,
+                    observation.points_base,
+                    observation.normals_base,
+                    model,
+                    max_correspondence_m=distances,
+                )
+            )
+            if refined[0][1] >= self.good_fitness:
+                break
+        order = sorted(range(len(refined)), key=lambda i: (-round(refined[i][1], 3), refined[i][2]))
+        details.update(
+            icp_fitness=refined[order[0]][1],
+            icp_rmse_mm=refined[order[0]][2] * 1000,
+            table1_rank=order.index(0),
+        )
+        return Estimate([(refined[i][0], refined[i][1]) for i in order], 0.0, details=details)

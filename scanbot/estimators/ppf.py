@@ -1,0 +1,326 @@
+"""Point Pair Features (Drost, Ulrich, Navab, Ilic, "Model globally, match locally", CVPR 2010),
+vectorized with numpy, refined by ICP.
+
+Feature of an oriented pair: F = (||d||, angle(n1, d), angle(n2, d), angle(n1, n2)), quantized
+with a distance step of ``sampling_fraction`` x the model diameter and ``angle_bins`` over
+[0, pi]. The model's global table maps each quantized feature to (model reference point, alpha_m),
+alpha being the angle of the second point about the reference normal once the reference point
+sits at the origin with its normal along x. At match time every scene reference point votes over
+(model point, alpha = alpha_s - alpha_m); each peak is a pose; poses are clustered and averaged,
+and the best clusters are refined by ICP.
+
+Normals are oriented as the paper does it (its Fig. 3): away from the cloud's mean, for the model
+and the scene alike, so that corresponding normals agree.
+
+The table is cached on disk, keyed by the model file's hash and the parameters.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+
+from scanbot.estimators.base import Estimate, Estimator, ModelCloud, Observation, register
+from scanbot.estimators.refine import refine_pose
+from scanbot.geometry.se3 import make_T, rotation_distance
+
+TWO_PI = 2 * np.pi
+
+
+def cache_dir() -> Path:
+    """$SCANBOT_CACHE_DIR, else ~/.cache/scanbot."""
+    return Path(os.environ.get("SCANBOT_CACHE_DIR", Path.home() / ".cache" / "scanbot"))
+
+
+@dataclass(frozen=True)
+class PPFParams:
+    sampling_fraction: float = 0.05  # distance step and sampling, relative to the diameter (Drost)
+    angle_bins: int = 30  # feature angles: 6 degrees each over [0, pi]
+    alpha_bins: int = 30  # voting angle: 12 degrees each
+    reference_stride: int = 5  # every n-th scene point is a reference point (Drost: 1/5)
+    max_entries_per_key: int = 48  # frequent features (pipes are mostly cylinder) keep an even subset
+    cluster_translation_fraction: float = 0.1  # of the diameter
+    cluster_rotation_deg: float = 15.0
+    refine_clusters: int = 4  # the best clusters refined by ICP
+    icp_distance_fraction: float = 0.05  # ICP correspondence distance, of the diameter
+
+
+def orient_from_mean(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Flip each normal to point away from the cloud's mean (the paper's reference point)."""
+    out = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    flip = ((points - points.mean(axis=0)) * out).sum(axis=1) < 0
+    out[flip] *= -1
+    return out
+
+
+def subsample(points: np.ndarray, normals: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Voxel-grid subsample at ``step_m`` (normals averaged, then renormalised)."""
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    pcd.normals = o3d.utility.Vector3dVector(normals)
+    pcd = pcd.voxel_down_sample(step_m)
+    n = np.asarray(pcd.normals)
+    return np.asarray(pcd.points).copy(), n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+
+
+def _align_to_x(normals: np.ndarray) -> np.ndarray:
+    """Rotations R (K, 3, 3) with R n = e_x for each unit normal (K, 3)."""
+    x = np.array([1.0, 0.0, 0.0])
+    axis = np.cross(normals, x)
+    s = np.linalg.norm(axis, axis=1)
+    c = normals @ x
+    R = np.empty((len(normals), 3, 3))
+    small = s < 1e-9
+    k = np.where(small[:, None], 0.0, axis / np.maximum(s, 1e-12)[:, None])
+    K = np.zeros((len(normals), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    R[:] = np.eye(3) + s[:, None, None] * K + (1 - c)[:, None, None] * (K @ K)
+    flipped = small & (c < 0)  # n = -x: a half turn about z
+    R[flipped] = np.diag([-1.0, -1.0, 1.0])
+    return R
+
+
+def pair_features(p1, n1, p2, n2, dist_step: float, angle_bins: int) -> tuple[np.ndarray, np.ndarray]:
+    """Quantized feature keys (P,) int64 and distances (P,) of pairs given as (P, 3) arrays."""
+    d = p2 - p1
+    dist = np.linalg.norm(d, axis=1)
+    dn = d / np.maximum(dist, 1e-12)[:, None]
+    f2 = np.arccos(np.clip((n1 * dn).sum(1), -1.0, 1.0))
+    f3 = np.arccos(np.clip((n2 * dn).sum(1), -1.0, 1.0))
+    f4 = np.arccos(np.clip((n1 * n2).sum(1), -1.0, 1.0))
+    a = angle_bins / np.pi
+    q = [np.minimum((f * a).astype(np.int64), angle_bins - 1) for f in (f2, f3, f4)]
+    q1 = (dist / dist_step).astype(np.int64)
+    return ((q1 * angle_bins + q[0]) * angle_bins + q[1]) * angle_bins + q[2], dist
+
+
+def pair_alpha(R_ref: np.ndarray, p_ref: np.ndarray, p_other: np.ndarray) -> np.ndarray:
+    """Angle (P,) of p_other about the reference normal, reference aligned to the x axis."""
+    u = np.einsum("pij,pj->pi", R_ref, p_other - p_ref)
+    return np.arctan2(u[:, 2], u[:, 1])
+
+
+@dataclass
+class PPFModel:
+    params: PPFParams
+    points: np.ndarray  # subsampled model points (M, 3)
+    normals: np.ndarray
+    R_align: np.ndarray  # (M, 3, 3)
+    keys: np.ndarray  # sorted feature keys (E,)
+    ref: np.ndarray  # model reference index per entry
+    alpha: np.ndarray  # alpha_m per entry
+    dist_step: float
+    max_dist: float
+
+
+def train(model: ModelCloud, params: PPFParams) -> PPFModel:
+    """Build the global model description (all ordered pairs of subsampled model points)."""
+    step = params.sampling_fraction * model.info.diameter_m
+    points, normals = subsample(model.points, model.normals, step)
+    normals = orient_from_mean(points, normals)
+    m = len(points)
+    i, j = np.nonzero(~np.eye(m, dtype=bool))
+    keys, _ = pair_features(points[i], normals[i], points[j], normals[j], step, params.angle_bins)
+    R = _align_to_x(normals)
+    alpha = pair_alpha(R[i], points[i], points[j])
+    order = np.argsort(keys, kind="stable")
+    keys, i, alpha = keys[order], i[order], alpha[order]
+    # A feature shared by hundreds of pairs says little and costs a vote each: keep an evenly
+    # spaced subset of at most max_entries_per_key of its entries.
+    _, start, count = np.unique(keys, return_index=True, return_counts=True)
+    rank = np.arange(len(keys)) - np.repeat(start, count)
+    stride = np.repeat(np.maximum(1, -(-count // params.max_entries_per_key)), count)
+    keep = rank % stride == 0
+    return PPFModel(
+        params=params,
+        points=points,
+        normals=normals,
+        R_align=R,
+        keys=keys[keep],
+        ref=i[keep].astype(np.int32),
+        alpha=alpha[keep].astype(np.float32),
+        dist_step=step,
+        max_dist=float(model.info.diameter_m),
+    )
+
+
+def _cache_path(model: ModelCloud, params: PPFParams) -> tuple[Path, str]:
+    digest = hashlib.sha256(
+        (model.info.file_hash() + json.dumps(asdict(params), sort_keys=True) + "ppf/1").encode()
+    ).hexdigest()[:16]
+    return cache_dir() / "ppf" / f"{model.info.name}-{digest}.npz", digest
+
+
+def load_or_train(model: ModelCloud, params: PPFParams) -> tuple[PPFModel, bool]:
+    """The cached table for this model file and parameters, else a freshly trained (and stored)
+    one. A stale or corrupt file is rebuilt, never used. Returns (model, came_from_cache)."""
+    path, digest = _cache_path(model, params)
+    if path.is_file():
+        try:
+            with np.load(path) as z:
+                if str(z["digest"]) == digest:
+                    return PPFModel(
+                        params=params,
+                        points=z["points"],
+                        normals=z["normals"],
+                        R_align=z["R_align"],
+                        keys=z["keys"],
+                        ref=z["ref"],
+                        alpha=z["alpha"],
+                        dist_step=float(z["dist_step"]),
+                        max_dist=float(z["max_dist"]),
+                    ), True
+        except (OSError, ValueError, KeyError):
+            pass  # corrupt: rebuild below
+    ppf = train(model, params)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.npz")
+    np.savez(
+        tmp,
+        digest=digest,
+        points=ppf.points,
+        normals=ppf.normals,
+        R_align=ppf.R_align,
+        keys=ppf.keys,
+        ref=ppf.ref,
+        alpha=ppf.alpha,
+        dist_step=ppf.dist_step,
+        max_dist=ppf.max_dist,
+    )
+    os.replace(tmp, path)
+    return ppf, False
+
+
+def vote(ppf: PPFModel, points: np.ndarray, normals: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """One pose per scene reference point: the peak of its (model point, alpha) accumulator."""
+    params = ppf.params
+    refs = np.arange(0, len(points), params.reference_stride)
+    R_scene = _align_to_x(normals)
+    m = len(ppf.points)
+    n_alpha = params.alpha_bins
+    poses = []
+    chunk = max(1, 4_000_000 // max(1, m * n_alpha))  # bound the accumulator's memory
+    for start in range(0, len(refs), chunk):
+        r = refs[start : start + chunk]
+        ri, pj = np.meshgrid(r, np.arange(len(points)), indexing="ij")
+        ri, pj = ri.ravel(), pj.ravel()
+        keep = ri != pj
+        ri, pj = ri[keep], pj[keep]
+        keys, dist = pair_features(
+            points[ri], normals[ri], points[pj], normals[pj], ppf.dist_step, params.angle_bins
+        )
+        near = dist <= ppf.max_dist
+        ri, pj, keys = ri[near], pj[near], keys[near]
+        alpha_s = pair_alpha(R_scene[ri], points[ri], points[pj])
+        lo = np.searchsorted(ppf.keys, keys, side="left")
+        hi = np.searchsorted(ppf.keys, keys, side="right")
+        counts = hi - lo
+        total = int(counts.sum())
+        if total == 0:
+            continue
+        pair_of_entry = np.repeat(np.arange(len(keys)), counts)
+        offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+        entry = np.repeat(lo, counts) + offsets
+        a = (alpha_s[pair_of_entry] - ppf.alpha[entry]) % TWO_PI
+        a_bin = np.minimum((a * (n_alpha / TWO_PI)).astype(np.int64), n_alpha - 1)
+        local = np.searchsorted(r, ri[pair_of_entry])
+        flat = (local * m + ppf.ref[entry]) * n_alpha + a_bin
+        acc = np.bincount(flat, minlength=len(r) * m * n_alpha).reshape(len(r), m, n_alpha)
+        # a vote near a bin edge belongs to both neighbours: smooth circularly along alpha
+        acc = acc + 0.5 * (np.roll(acc, 1, axis=2) + np.roll(acc, -1, axis=2))
+        best = acc.reshape(len(r), -1).argmax(axis=1)
+        for k, ref_idx in enumerate(r):
+            mr, ab = divmod(int(best[k]), n_alpha)
+            votes = float(acc[k, mr, ab])
+            if votes <= 0:
+                continue
+            alpha = (ab + 0.5) * TWO_PI / n_alpha
+            c, s = np.cos(alpha), np.sin(alpha)
+            R_x = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+            R = R_scene[ref_idx].T @ R_x @ ppf.R_align[mr]
+            poses.append((make_T(R, points[ref_idx] - R @ ppf.points[mr]), votes))
+    return poses
+
+
+def cluster_poses(
+    poses: list[tuple[np.ndarray, float]], *, translation_m: float, rotation_rad: float
+) -> list[tuple[np.ndarray, float]]:
+    """Greedy clustering (highest votes first); each cluster's pose is the vote-weighted mean
+    (translation mean, chordal rotation mean), its score the summed votes. Best first."""
+    clusters: list[list[tuple[np.ndarray, float]]] = []
+    for T, v in sorted(poses, key=lambda x: -x[1]):
+        for members in clusters:
+            head = members[0][0]
+            if (
+                np.linalg.norm(T[:3, 3] - head[:3, 3]) < translation_m
+                and rotation_distance(T[:3, :3], head[:3, :3]) < rotation_rad
+            ):
+                members.append((T, v))
+                break
+        else:
+            clusters.append([(T, v)])
+    out = []
+    for members in clusters:
+        w = np.array([v for _, v in members])
+        t = np.average([T[:3, 3] for T, _ in members], axis=0, weights=w)
+        M = np.einsum("k,kij->ij", w, np.array([T[:3, :3] for T, _ in members]))
+        U, _, Vt = np.linalg.svd(M)
+        R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+        out.append((make_T(R, t), float(w.sum())))
+    return sorted(out, key=lambda x: -x[1])
+
+
+@register
+class PPFEstimator(Estimator):
+    name = "ppf"
+    min_points = 30
+
+    def __init__(self, params: PPFParams | None = None, *, icp: bool = True) -> None:
+        self.params = params or PPFParams()
+        self.icp = icp
+
+    def _estimate(self, observation: Observation, model: ModelCloud) -> Estimate:
+        ppf, cached = load_or_train(model, self.params)
+        points, normals = subsample(observation.points_base, observation.normals_base, ppf.dist_step)
+        if len(points) < 6:
+            return Estimate(
+                [], 0.0, f"{len(points)} points after {ppf.dist_step * 1000:.1f} mm subsampling, PPF needs 6"
+            )
+        normals = orient_from_mean(points, normals)
+        poses = vote(ppf, points, normals)
+        if not poses:
+            return Estimate([], 0.0, "no scene point pair matched the model's features")
+        clusters = cluster_poses(
+            poses,
+            translation_m=self.params.cluster_translation_fraction * model.info.diameter_m,
+            rotation_rad=np.radians(self.params.cluster_rotation_deg),
+        )
+        details = {
+            "model_points": len(ppf.points),
+            "scene_points": len(points),
+            "table_from_cache": cached,
+            "clusters": len(clusters),
+            "top_votes": clusters[0][1],
+        }
+        if not self.icp:
+            return Estimate(clusters[: self.params.refine_clusters], 0.0, details=details)
+        refined = []
+        for T, votes in clusters[: self.params.refine_clusters]:
+            T_ref, fitness, rmse = refine_pose(
+                T,
+                observation.points_base,
+                observation.normals_base,
+                model,
+                max_correspondence_m=self.params.icp_distance_fraction * model.info.diameter_m,
+            )
+            refined.append((T_ref, fitness, rmse, votes))
+        refined.sort(key=lambda x: (-round(x[1], 3), x[2]))  # most inliers, then the tightest fit
+        details["icp_fitness"] = refined[0][1]
+        details["icp_rmse_mm"] = refined[0][2] * 1000
+        return Estimate([(T, f) for T, f, _, _ in refined], 0.0, details=details)

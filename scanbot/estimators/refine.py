@@ -1,0 +1,88 @@
+"""ICP refinement of a coarse pose: the observed cloud aligned to the model, point-to-plane.
+
+The observation is the source, because every observed point has a counterpart on the model while
+most model points are unseen in a partial view. Correspondences are nearest model points whose
+normal agrees with the observed normal (within ``max_normal_angle_deg``): the PVC models are
+hollow, and without this check a scene surface starting a centimetre off locks onto the inner
+bore instead of the outer wall. Of those, the best ``inlier_ratio`` are kept (trimming), and a
+Tukey weight makes the step robust to the rest. The linearized point-to-plane step is a 6x6
+solve, so one ICP costs a few milliseconds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from scanbot.estimators.base import ModelCloud
+from scanbot.geometry.se3 import inv_T, make_T, so3_exp
+
+_TREES: dict[int, tuple[ModelCloud, cKDTree]] = {}
+
+
+def _tree(model: ModelCloud) -> cKDTree:
+    """KD-tree of the model points, built once per ModelCloud."""
+    entry = _TREES.get(id(model))
+    if entry is None or entry[0] is not model:
+        entry = _TREES[id(model)] = (model, cKDTree(model.points))
+    return entry[1]
+
+
+def refine_pose(
+    T_base_obj: np.ndarray,
+    points_base: np.ndarray,
+    normals_base: np.ndarray,
+    model: ModelCloud,
+    *,
+    max_correspondence_m: float | tuple[float, ...],
+    iterations: int = 30,
+    max_points: int = 500,
+    inlier_ratio: float = 0.9,
+    max_normal_angle_deg: float = 60.0,
+    neighbours: int = 4,
+) -> tuple[np.ndarray, float, float]:
+    """Refined T_base_obj, the fitness (share of observed points with a compatible model point
+    within the last correspondence distance) and the RMS point-to-plane residual of the kept
+    correspondences (m). A tuple of distances runs coarse-to-fine passes."""
+    if len(points_base) > max_points:  # even subsample: the cost grows with the source size
+        pick = np.linspace(0, len(points_base) - 1, max_points).astype(int)
+        points_base, normals_base = points_base[pick], normals_base[pick]
+    tree = _tree(model)
+    cos_max = np.cos(np.radians(max_normal_angle_deg))
+    T = inv_T(T_base_obj)  # T_obj_base: moves observed points into the model frame
+    distances = max_correspondence_m if isinstance(max_correspondence_m, tuple) else (max_correspondence_m,)
+    fitness, rmse = 0.0, np.inf
+    iterations_run = 0
+    for distance in distances:
+        for _ in range(iterations):
+            iterations_run += 1
+            p = points_base @ T[:3, :3].T + T[:3, 3]
+            n_src = normals_base @ T[:3, :3].T
+            dist, idx = tree.query(p, k=neighbours, distance_upper_bound=distance)
+            # the nearest of the k candidates whose normal agrees
+            ok = np.isfinite(dist)
+            safe = np.where(ok, idx, 0)
+            agree = ok & ((model.normals[safe] * n_src[:, None, :]).sum(-1) > cos_max)
+            has = agree.any(axis=1)
+            if has.sum() < 6:
+                break
+            first = np.argmax(agree, axis=1)
+            rows = np.nonzero(has)[0]
+            q = model.points[safe[rows, first[rows]]]
+            n = model.normals[safe[rows, first[rows]]]
+            src = p[rows]
+            r = ((src - q) * n).sum(1)
+            keep = np.argsort(np.abs(r))[: max(6, int(inlier_ratio * len(r)))]
+            src, n, r = src[keep], n[keep], r[keep]
+            c = 4.685 * max(np.median(np.abs(r)) / 0.6745, 1e-5)  # Tukey biweight, robust scale
+            w = np.where(np.abs(r) < c, (1 - (r / c) ** 2) ** 2, 0.0)
+            A = np.hstack([np.cross(src, n), n])
+            H = (A * w[:, None]).T @ A + 1e-12 * np.eye(6)
+            x = -np.linalg.solve(H, (A * w[:, None]).T @ r)
+            step = make_T(so3_exp(x[:3]), x[3:])
+            T = step @ T
+            fitness = len(rows) / len(points_base)
+            rmse = float(np.sqrt(np.mean(r**2)))
+            if np.linalg.norm(x[3:]) < 1e-6 and np.linalg.norm(x[:3]) < 1e-5:  # 1 um, 0.0006 deg
+                break
+    return inv_T(T), float(fitness), rmse
