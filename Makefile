@@ -17,7 +17,7 @@ $(VENV)/.installed: pyproject.toml scripts/install_system_deps.sh
 	touch $@
 
 demo: setup
-	$(VENV)/bin/scanbot reconstruct $(SCENARIO) --out $(OUT) --rerun $(OUT).rrd
+	$(VENV)/bin/scanbot run $(SCENARIO) --out $(OUT) --rerun $(OUT).rrd
 
 test: setup
 	CI=1 $(PY) -m pytest -q

@@ -207,3 +207,48 @@ def test_reconstruct_with_nothing_segmented_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "no keyframe holds object pixels" in err
     assert not (tmp_path / "r" / "reconstruction.json").exists()
+
+
+def test_run_end_to_end(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("SCANBOT_CACHE_DIR", str(tmp_path / "cache"))
+    scenario = write_scenario(tmp_path, SMALL_RUN)
+    out = tmp_path / "run"
+    code = main(["run", str(scenario), "--out", str(out), "--rerun", str(tmp_path / "run.rrd"), "--quiet"])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["estimators"]) == {"pca", "ppf"}
+    for name in ("pca", "ppf"):
+        for mode in ("single", "multi"):
+            entry = results["estimators"][name][mode]
+            for key in (
+                "T_base_obj",
+                "T_base_obj_gt",
+                "rot_err_deg",
+                "trans_err_mm",
+                "add_mm",
+                "add_s_mm",
+                "mssd_mm",
+                "success",
+                "time_s",
+            ):
+                assert key in entry
+    assert results["estimators"]["ppf"]["multi"]["success"]
+    assert "ppf       multi" in text
+    verify_rrd(tmp_path / "run.rrd")
+
+
+def test_run_unknown_estimator_lists_the_known_ones(tmp_path, capsys):
+    code = main(
+        [
+            "run",
+            str(write_scenario(tmp_path, SMALL_RUN)),
+            "--out",
+            str(tmp_path / "r"),
+            "--estimators",
+            "pca,sift",
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "unknown estimator(s) sift: choose from pca, ppf" in err
+    assert not (tmp_path / "r").exists()

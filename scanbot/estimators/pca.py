@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from scanbot.estimators.base import Estimate, Estimator, ModelCloud, Observation, register
-from scanbot.estimators.refine import refine_pose
+from scanbot.estimators.refine import select_and_polish
 from scanbot.geometry.se3 import inv_T, make_T
 
 UNDETERMINED = -1
@@ -115,24 +115,17 @@ class PCAEstimator(Estimator):
         }
         if not self.icp:
             return Estimate([(T, 1.0) for T in coarse], 0.0, details=details)
-        distances = tuple(f * model.info.diameter_m for f in self.icp_distance_fractions)
-        refined = []
-        for T in coarse:  # the flips only when the Table 1 pose does not fit
-            refined.append(
-                refine_pose(
-                    T,
-                    observation.points_base,
-                    observation.normals_base,
-                    model,
-                    max_correspondence_m=distances,
-                )
-            )
-            if refined[0][1] >= self.good_fitness:
-                break
-        order = sorted(range(len(refined)), key=lambda i: (-round(refined[i][1], 3), refined[i][2]))
-        details.update(
-            icp_fitness=refined[order[0]][1],
-            icp_rmse_mm=refined[order[0]][2] * 1000,
-            table1_rank=order.index(0),
+        d = model.info.diameter_m
+        refined = select_and_polish(
+            coarse,
+            observation.points_base,
+            observation.normals_base,
+            model,
+            coarse_m=tuple(f * d for f in self.icp_distance_fractions),
+            fine_m=0.02 * d,
+            good_fitness=self.good_fitness,  # the flips only when the Table 1 pose does not fit
         )
-        return Estimate([(refined[i][0], refined[i][1]) for i in order], 0.0, details=details)
+        details.update(
+            icp_fitness=refined[0][1], icp_rmse_mm=refined[0][2] * 1000, candidates_tried=len(refined)
+        )
+        return Estimate([(T, f) for T, f, _ in refined], 0.0, details=details)

@@ -27,7 +27,7 @@ import numpy as np
 import open3d as o3d
 
 from scanbot.estimators.base import Estimate, Estimator, ModelCloud, Observation, register
-from scanbot.estimators.refine import refine_pose
+from scanbot.estimators.refine import select_and_polish
 from scanbot.geometry.se3 import make_T, rotation_distance
 
 TWO_PI = 2 * np.pi
@@ -310,17 +310,15 @@ class PPFEstimator(Estimator):
         }
         if not self.icp:
             return Estimate(clusters[: self.params.refine_clusters], 0.0, details=details)
-        refined = []
-        for T, votes in clusters[: self.params.refine_clusters]:
-            T_ref, fitness, rmse = refine_pose(
-                T,
-                observation.points_base,
-                observation.normals_base,
-                model,
-                max_correspondence_m=self.params.icp_distance_fraction * model.info.diameter_m,
-            )
-            refined.append((T_ref, fitness, rmse, votes))
-        refined.sort(key=lambda x: (-round(x[1], 3), x[2]))  # most inliers, then the tightest fit
+        d = model.info.diameter_m
+        refined = select_and_polish(
+            [T for T, _ in clusters[: self.params.refine_clusters]],
+            observation.points_base,
+            observation.normals_base,
+            model,
+            coarse_m=(self.params.icp_distance_fraction * d,),
+            fine_m=0.02 * d,
+        )
         details["icp_fitness"] = refined[0][1]
         details["icp_rmse_mm"] = refined[0][2] * 1000
-        return Estimate([(T, f) for T, f, _, _ in refined], 0.0, details=details)
+        return Estimate([(T, f) for T, f, _ in refined], 0.0, details=details)

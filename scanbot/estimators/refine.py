@@ -86,3 +86,36 @@ def refine_pose(
             if np.linalg.norm(x[3:]) < 1e-6 and np.linalg.norm(x[:3]) < 1e-5:  # 1 um, 0.0006 deg
                 break
     return inv_T(T), float(fitness), rmse
+
+
+def select_and_polish(
+    candidates: list[np.ndarray],
+    points_base: np.ndarray,
+    normals_base: np.ndarray,
+    model: ModelCloud,
+    *,
+    coarse_m: tuple[float, ...],
+    fine_m: float,
+    good_fitness: float | None = None,
+) -> list[tuple[np.ndarray, float, float]]:
+    """Refine each candidate with a quick coarse-to-fine ICP on a 500-point subset, rank them by
+    fitness (then residual), and polish the winner with a fine ICP on up to 2000 points.
+    With ``good_fitness``, stop trying candidates once one fits that well. Best first."""
+    quick = []
+    for T in candidates:
+        quick.append(
+            refine_pose(T, points_base, normals_base, model, max_correspondence_m=coarse_m, max_points=500)
+        )
+        if good_fitness is not None and quick[-1][1] >= good_fitness:
+            break
+    quick.sort(key=lambda r: (-round(r[1], 3), r[2]))
+    best = refine_pose(
+        quick[0][0],
+        points_base,
+        normals_base,
+        model,
+        max_correspondence_m=fine_m,
+        max_points=2000,
+        iterations=15,
+    )
+    return [best, *quick[1:]]

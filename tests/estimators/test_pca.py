@@ -1,0 +1,80 @@
+"""PCA with the paper's sign fix: Algorithm 1, every row of Table 1, and known poses recovered."""
+
+import numpy as np
+import pytest
+
+from scanbot.estimators import Observation, get_estimator, model_cloud
+from scanbot.estimators.pca import UNDETERMINED, get_sign_pca, pca_frame, table1_rotation
+from scanbot.evaluation.metrics import pose_errors
+from scanbot.geometry.se3 import make_T, rpy_to_R, transform_points
+from scanbot.models import get_model
+
+U = UNDETERMINED
+
+
+def test_algorithm1_points_toward_the_largest_absolute_projection():
+    r = np.array([1.0, 0.0, 0.0])
+    pts = np.array([[-1.0, 0, 0], [3.0, 0, 0], [0.5, 0, 0]])
+    assert np.array_equal(get_sign_pca(r, pts, 0.0), r)
+    assert np.array_equal(get_sign_pca(r, -pts, 0.0), -r)  # projMax < -projMin: flipped
+    symmetric = np.array([[-2.0, 0, 0], [2.0, 0, 0], [0.3, 0, 0]])
+    assert get_sign_pca(r, symmetric, 0.0) == U  # projMax = -projMin: returns -1
+    assert get_sign_pca(r, symmetric + [0.01, 0, 0], 0.01) == U  # within the tolerance
+    assert np.array_equal(get_sign_pca(r, symmetric + [0.1, 0, 0], 0.01), r)
+
+
+@pytest.fixture
+def axes():
+    R = rpy_to_R(np.array([0.3, -0.5, 1.1]))
+    return R[:, 0], R[:, 1], R[:, 2]
+
+
+# (sx, sy, sz) as determined (True) / undetermined (False), and the expected columns of Table 1
+ROWS = [
+    ((True, True, True), lambda x, y, z: (x, y, np.cross(x, y))),
+    ((False, True, True), lambda x, y, z: (np.cross(y, z), y, z)),
+    ((True, False, True), lambda x, y, z: (x, np.cross(z, x), z)),
+    ((True, True, False), lambda x, y, z: (x, y, np.cross(x, y))),
+    ((True, False, False), lambda x, y, z: (x, y, np.cross(x, y))),
+    ((False, True, False), lambda x, y, z: (x, y, np.cross(x, y))),
+    ((False, False, True), lambda x, y, z: (np.cross(y, z), y, z)),
+    ((False, False, False), lambda x, y, z: (x, y, np.cross(x, y))),
+]
+
+
+@pytest.mark.parametrize(("determined", "expected"), ROWS, ids=[f"row{i + 1}" for i in range(8)])
+def test_table1_row(axes, determined, expected):
+    rx, ry, rz = axes
+    # determined axes come back from Algorithm 1 possibly flipped; flip y to show it is used
+    signed = [rx, -ry, rz]
+    s = [a if d else U for a, d in zip(signed, determined, strict=True)]
+    x, y, z = (signed[i] if determined[i] else (rx, ry, rz)[i] for i in range(3))
+    R = table1_rotation(rx, ry, rz, *s)
+    assert np.allclose(R, np.column_stack(expected(x, y, z)))
+    assert np.isclose(np.linalg.det(R), 1.0)
+
+
+def test_pca_frame_of_an_asymmetric_cloud_is_well_defined():
+    rng = np.random.default_rng(0)
+    pts = rng.normal(size=(2000, 3)) * [0.05, 0.02, 0.01]
+    pts = np.vstack([pts, [[0.4, 0.15, 0.08]]])  # one point beyond 7 sigma on every axis fixes the signs
+    T, signs = pca_frame(pts, 0.01)
+    assert not any(isinstance(s, int) for s in signs)
+    assert np.isclose(np.linalg.det(T[:3, :3]), 1.0)
+
+
+@pytest.mark.parametrize("name", ["pvc_valve", "pvc_tee", "pvc_junction_box"])
+def test_pca_icp_recovers_a_known_pose_of_a_noise_free_model_cloud(name):
+    info = get_model(name)
+    model = model_cloud(info)
+    T = make_T(rpy_to_R(np.radians([10.0, -20.0, 140.0])), np.array([0.55, -0.02, 0.04]))
+    obs = Observation(transform_points(T, model.points[::3]), model.normals[::3] @ T[:3, :3].T, "multi")
+    est = get_estimator("pca").estimate(obs, model)
+    err = pose_errors(est.best, T, info, model.vertices)
+    assert err.rot_err_deg < 0.5 and err.trans_err_mm < 1.0
+
+
+def test_too_few_points_is_no_estimate():
+    model = model_cloud(get_model("pvc_tee"))
+    est = get_estimator("pca").estimate(Observation(np.zeros((5, 3)), np.ones((5, 3)), "single"), model)
+    assert est.best is None and "needs at least" in est.no_estimate_reason

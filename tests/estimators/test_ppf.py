@@ -1,0 +1,93 @@
+"""Point Pair Features: features, known poses, the on-disk table cache."""
+
+import numpy as np
+import pytest
+
+from scanbot.errors import ScanbotError
+from scanbot.estimators import Observation, get_estimator, model_cloud, parse_estimator_list
+from scanbot.estimators.ppf import PPFParams, _align_to_x, load_or_train, pair_features
+from scanbot.evaluation.metrics import pose_errors
+from scanbot.geometry.se3 import make_T, rpy_to_R, transform_points
+from scanbot.models import get_model
+
+
+@pytest.fixture(autouse=True)
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("SCANBOT_CACHE_DIR", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+def test_feature_is_invariant_to_rigid_motion():
+    rng = np.random.default_rng(0)
+    p1, p2 = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    n1 = rng.normal(size=(50, 3))
+    n1 /= np.linalg.norm(n1, axis=1, keepdims=True)
+    n2 = rng.normal(size=(50, 3))
+    n2 /= np.linalg.norm(n2, axis=1, keepdims=True)
+    T = make_T(rpy_to_R(np.array([0.4, 1.0, -2.0])), np.array([1.0, 2.0, 3.0]))
+    R = T[:3, :3]
+    a, _ = pair_features(p1, n1, p2, n2, 1e-3, 1000)  # fine bins: differences would show
+    b, _ = pair_features(transform_points(T, p1), n1 @ R.T, transform_points(T, p2), n2 @ R.T, 1e-3, 1000)
+    assert np.mean(a == b) > 0.95  # a few pairs sit on a bin edge
+
+
+def test_alignment_rotations_send_normals_to_x():
+    rng = np.random.default_rng(1)
+    n = rng.normal(size=(100, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    n[0] = [-1.0, 0.0, 0.0]
+    n[1] = [1.0, 0.0, 0.0]
+    R = _align_to_x(n)
+    assert np.allclose(np.einsum("kij,kj->ki", R, n), [1.0, 0.0, 0.0], atol=1e-9)
+    assert np.allclose(np.linalg.det(R), 1.0)
+
+
+@pytest.mark.parametrize("name", ["pvc_tee", "pvc_valve"])
+@pytest.mark.parametrize("partial", [False, True], ids=["full", "partial"])
+def test_ppf_recovers_a_known_pose_of_a_noise_free_model_cloud(name, partial):
+    info = get_model(name)
+    model = model_cloud(info)
+    T = make_T(rpy_to_R(np.radians([20.0, -35.0, 110.0])), np.array([0.5, 0.05, 0.03]))
+    pts = transform_points(T, model.points[::2])
+    nrm = model.normals[::2] @ T[:3, :3].T
+    if partial:  # what a camera above sees
+        keep = ((np.array([0.5, 0.05, 0.6]) - pts) * nrm).sum(1) > 0
+        pts, nrm = pts[keep], nrm[keep]
+    est = get_estimator("ppf").estimate(Observation(pts, nrm, "single"), model)
+    err = pose_errors(est.best, T, info, model.vertices)
+    assert err.rot_err_deg < 0.5 and err.trans_err_mm < 1.0
+
+
+def test_table_is_cached_and_a_corrupt_cache_is_rebuilt(cache):
+    model = model_cloud(get_model("pvc_elbow"))
+    params = PPFParams()
+    first, cached = load_or_train(model, params)
+    assert not cached
+    files = list((cache / "ppf").glob("*.npz"))
+    assert len(files) == 1
+    again, cached = load_or_train(model, params)
+    assert cached and np.array_equal(again.keys, first.keys)
+    files[0].write_bytes(b"not a table")
+    rebuilt, cached = load_or_train(model, params)
+    assert not cached and np.array_equal(rebuilt.keys, first.keys)
+    # other parameters are another table, never the old one
+    other, cached = load_or_train(model, PPFParams(angle_bins=20))
+    assert not cached and len(list((cache / "ppf").glob("*.npz"))) == 2
+
+
+def test_no_estimate_reasons():
+    model = model_cloud(get_model("pvc_tee"))
+    ppf = get_estimator("ppf")
+    tiny = ppf.estimate(Observation(np.zeros((10, 3)), np.tile([0.0, 0.0, 1.0], (10, 1)), "single"), model)
+    assert tiny.best is None and "needs at least 30" in tiny.no_estimate_reason
+    rng = np.random.default_rng(0)
+    dot = ppf.estimate(
+        Observation(rng.normal(0, 1e-4, (60, 3)), np.tile([0.0, 0.0, 1.0], (60, 1)), "single"), model
+    )
+    assert dot.best is None and "subsampling" in dot.no_estimate_reason
+
+
+def test_estimator_names():
+    assert parse_estimator_list("pca, ppf") == ["pca", "ppf"]
+    with pytest.raises(ScanbotError, match="choose from pca, ppf"):
+        parse_estimator_list("pca,sift")
