@@ -51,12 +51,13 @@ from scanbot.scan_io import (
     ScanRecord,
     ScanWriter,
     check_output_dir,
+    check_same_result,
     load_scan,
     write_json_atomic,
 )
 from scanbot.sim.scan import Frame, Scanner
 from scanbot.sim.world import TABLE_THICKNESS_M, World
-from scanbot.viz.rerun_log import RerunLog
+from scanbot.viz.rerun_log import RerunLog, optional_recording
 
 
 def scan_header(scenario: Scenario, scanner: Scanner) -> dict:
@@ -132,29 +133,22 @@ def run_scan(
     start = time.perf_counter()
     scanner = Scanner(scenario)
     world = scanner.world
-    rlog = (
-        RerunLog(rerun_path, recording_name=f"scan-{scenario.name}-{scenario.seed}") if rerun_path else None
-    )
     seen = 0
-    try:
-        with ScanWriter(out_dir, header=scan_header(scenario, scanner)) as writer:
-            if rlog:
-                _log_scene(rlog, world, scenario)
-            bar = tqdm(
-                scanner.frames(), total=len(scanner.times_s), desc="scan", unit="frame", disable=not progress
-            )
-            for frame in bar:
-                writer.add(frame)
-                seen += bool((frame.mask == world.target.instance_id).any())
-                if rlog:
-                    _log_frame(rlog, world, frame, world.T_tool_cam)
-            writer.commit()
-    except BaseException:
+    with (
+        optional_recording(rerun_path, f"scan-{scenario.name}-{scenario.seed}") as rlog,
+        ScanWriter(out_dir, header=scan_header(scenario, scanner)) as writer,
+    ):
         if rlog:
-            rlog.close(keep=False)
-        raise
-    if rlog:
-        rlog.close()
+            _log_scene(rlog, world, scenario)
+        bar = tqdm(
+            scanner.frames(), total=len(scanner.times_s), desc="scan", unit="frame", disable=not progress
+        )
+        for frame in bar:
+            writer.add(frame)
+            seen += bool((frame.mask == world.target.instance_id).any())
+            if rlog:
+                _log_frame(rlog, world, frame, world.T_tool_cam)
+        writer.commit()
     warnings = []
     if seen < len(scanner.times_s):
         warnings.append(
@@ -180,7 +174,7 @@ def run_calibrate(
     """Simulate the board views, solve the hand-eye transform, write ``out_dir/handeye.json``."""
     result = calibrate(scenario, method=method)
     if rerun_path:
-        with RerunLog(rerun_path, recording_name=f"calibrate-{scenario.name}-{scenario.seed}") as rlog:
+        with optional_recording(rerun_path, f"calibrate-{scenario.name}-{scenario.seed}") as rlog:
             log_calibration(rlog, scenario, result)
     write_handeye(result, out_dir)
     return result
@@ -313,21 +307,10 @@ def run_reconstruct(
     """Calibrate (cached), scan (unless given), reconstruct; write reconstruction.ply/.json."""
     out_dir = Path(out_dir)
     _check_reconstruct_dir(out_dir, scan_dir is not None)
-    rlog = (
-        RerunLog(rerun_path, recording_name=f"reconstruct-{scenario.name}-{scenario.seed}")
-        if rerun_path
-        else None
-    )
-    try:
+    with optional_recording(rerun_path, f"reconstruct-{scenario.name}-{scenario.seed}") as rlog:
         stage = reconstruction_stage(
             scenario, out_dir, scan_dir=scan_dir, handeye_path=handeye_path, rlog=rlog, progress=progress
         )
-    except BaseException:
-        if rlog:
-            rlog.close(keep=False)
-        raise
-    if rlog:
-        rlog.close()
     return stage.report, stage.notes
 
 
@@ -365,17 +348,8 @@ def reconstruction_stage(
     if scan.meta.get("fingerprint") != scenario.scan_fingerprint():
         notes.append(f"the scan in {scan_dir} was made with other scan settings than {scenario.name}")
     fingerprint = _reconstruction_fingerprint(scenario, scan.meta["fingerprint"], handeye)
-    previous = out_dir / "reconstruction.json"
-    if previous.is_file():
-        try:
-            old = json.loads(previous.read_text()).get("fingerprint")
-        except (json.JSONDecodeError, AttributeError):
-            old = None
-        if old != fingerprint:
-            raise OutputError(
-                f"--out {out_dir} already holds a different reconstruction (fingerprint {old}, this one is "
-                f"{fingerprint}): choose another --out or delete the directory"
-            )
+    if (out_dir / "reconstruction.json").is_file():
+        check_same_result(out_dir / "reconstruction.json", fingerprint=fingerprint, what="reconstruction")
 
     t0 = time.perf_counter()
     frames = {i: scan.load_frame(i) for i in scan.meta["keyframes"]}
@@ -518,8 +492,7 @@ def run_main(
     parse_estimator_list(",".join(names))  # unknown names fail before any work
     out_dir = Path(out_dir)
     _check_reconstruct_dir(out_dir, False, extra={"results.json"})
-    rlog = RerunLog(rerun_path, recording_name=f"run-{scenario.name}-{scenario.seed}") if rerun_path else None
-    try:
+    with optional_recording(rerun_path, f"run-{scenario.name}-{scenario.seed}") as rlog:
         stage = reconstruction_stage(scenario, out_dir, rlog=rlog, progress=progress)
         target = stage.scan.meta["objects"][stage.scan.meta["target_instance_id"] - 1]
         info = get_model(target["model"])
@@ -554,12 +527,6 @@ def run_main(
             "estimators": results,
         }
         write_json_atomic(out_dir / "results.json", payload)
-    except BaseException:
-        if rlog:
-            rlog.close(keep=False)
-        raise
-    if rlog:
-        rlog.close()
     return payload, stage.notes
 
 

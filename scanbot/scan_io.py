@@ -57,13 +57,18 @@ def check_output_dir(out_dir: Path, *, marker: str, fingerprint: str, what: str)
         raise OutputError(
             f"--out {out_dir} is not empty and holds no {marker}: choose an empty or new directory"
         )
+    check_same_result(meta_path, fingerprint=fingerprint, what=what)
+
+
+def check_same_result(meta_path: Path, *, fingerprint: str, what: str) -> None:
+    """Refuse to replace a stored result (its metadata file) made from other settings."""
     try:
         existing = json.loads(meta_path.read_text()).get("fingerprint")
-    except (json.JSONDecodeError, AttributeError):
+    except (OSError, json.JSONDecodeError, AttributeError):
         existing = None
     if existing != fingerprint:
         raise OutputError(
-            f"--out {out_dir} already holds a different {what} (fingerprint {existing}, this one is "
+            f"--out {meta_path.parent} already holds a different {what} (fingerprint {existing}, this one is "
             f"{fingerprint}): choose another --out or delete the directory"
         )
 

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +39,8 @@ def _transform(T_parent_child: np.ndarray, parent: str, child: str) -> rr.Transf
 
 
 class RerunLog:
-    """Writes one .rrd file. Use as a context manager; on an exception the file is not created."""
+    """Writes one .rrd file; open it with ``optional_recording`` so that an exception leaves no
+    file behind."""
 
     def __init__(self, path: Path, *, recording_name: str = "scanbot") -> None:
         self.path = Path(path)
@@ -46,12 +49,6 @@ class RerunLog:
         self.rec = rr.RecordingStream("scanbot", recording_id=recording_name)
         self.rec.save(str(self._tmp))
         self._revolute = []
-
-    def __enter__(self) -> RerunLog:
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        self.close(keep=exc_type is None)
 
     def close(self, *, keep: bool = True) -> None:
         self.rec.flush()
@@ -288,3 +285,19 @@ class RerunLog:
             rr.Points3D([[0.0, 0.0, 0.0]], labels=[f"{name}/{mode}"], colors=[color], radii=0.002),
             static=True,
         )
+
+
+@contextmanager
+def optional_recording(path: Path | None, name: str) -> Iterator[RerunLog | None]:
+    """A RerunLog for ``path`` (None: no recording, and no cost). The file appears only when the
+    block completes; on an exception it is discarded."""
+    if path is None:
+        yield None
+        return
+    rlog = RerunLog(path, recording_name=name)
+    try:
+        yield rlog
+    except BaseException:
+        rlog.close(keep=False)
+        raise
+    rlog.close()
