@@ -97,3 +97,29 @@ def quat_wxyz_from_R(R: np.ndarray) -> np.ndarray:
 def quat_xyzw_from_R(R: np.ndarray) -> np.ndarray:
     """scipy / Rerun boundary: R, shape (3, 3) -> unit quaternion (x, y, z, w)."""
     return Rotation.from_matrix(R).as_quat()
+
+
+def so3_log_matrix(R: np.ndarray) -> np.ndarray:
+    """Eq. (4): log(R) as a skew-symmetric matrix (the paper's form), computed stably."""
+    return hat(so3_log(R))
+
+
+def _V(w: np.ndarray) -> np.ndarray:
+    """Left Jacobian of SO(3): maps a twist's translational part into the transform's."""
+    theta = float(np.linalg.norm(w))
+    W = hat(w)
+    if theta < 1e-8:
+        return np.eye(3) + 0.5 * W
+    return np.eye(3) + (1 - np.cos(theta)) / theta**2 * W + (theta - np.sin(theta)) / theta**3 * (W @ W)
+
+
+def se3_exp(xi: np.ndarray) -> np.ndarray:
+    """Twist xi = (rho, omega), shape (6,), translation part first -> T, shape (4, 4)."""
+    rho, w = np.asarray(xi[:3], float), np.asarray(xi[3:], float)
+    return make_T(so3_exp(w), _V(w) @ rho)
+
+
+def se3_log(T: np.ndarray) -> np.ndarray:
+    """Inverse of se3_exp: T, shape (4, 4) -> twist (rho, omega), shape (6,)."""
+    w = so3_log(T[:3, :3])
+    return np.concatenate([np.linalg.solve(_V(w), T[:3, 3]), w])

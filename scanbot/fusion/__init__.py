@@ -1,0 +1,1 @@
+"""Fusion of per-view pose estimates: SE(3) means (means.py) and strategies (ransac.py)."""

@@ -1,0 +1,83 @@
+"""Means on SE(3) for fusing pose estimates (paper §2.2, eq. 2 and 6-11), and symmetry-aware
+distances. Rotations are averaged on SO(3); translations in R^3.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from scanbot.geometry.se3 import make_T, rotation_distance, so3_exp, so3_log
+
+
+def _weights(n: int, weights: np.ndarray | None) -> np.ndarray:
+    w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)
+    if w.shape != (n,) or np.any(w < 0) or w.sum() <= 0:
+        raise ValueError("weights must be non-negative, one per pose, and not all zero")
+    return w / w.sum()
+
+
+def weighted_translation_mean(translations: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Eq. (2) with the weights normalised to sum to one (the paper's 1/m with w_i = 1)."""
+    t = np.asarray(translations, dtype=float)
+    return _weights(len(t), weights) @ t
+
+
+def karcher_mean(
+    rotations: np.ndarray,
+    weights: np.ndarray | None = None,
+    *,
+    tol_rad: float = 1e-12,
+    max_iterations: int = 100,
+) -> np.ndarray:
+    """Weighted Riemannian (Karcher) mean, eq. (6), by the iteration of eq. (7)-(9).
+
+    Eq. (7) initialises with the weighted sum of the logarithms; as printed that sum lies in
+    so(3), so it is mapped onto SO(3) by the exponential. Then r = sum w_i log(R_a^T R_i) (eq. 8)
+    and R_a <- R_a exp(r) (eq. 9) until |r| < tol_rad.
+    """
+    R = np.asarray(rotations, dtype=float)
+    w = _weights(len(R), weights)
+    Ra = so3_exp(sum(wi * so3_log(Ri) for wi, Ri in zip(w, R, strict=True)))
+    for _ in range(max_iterations):
+        r = sum(wi * so3_log(Ra.T @ Ri) for wi, Ri in zip(w, R, strict=True))
+        Ra = Ra @ so3_exp(r)
+        if np.linalg.norm(r) < tol_rad:
+            break
+    return Ra
+
+
+def chordal_mean(rotations: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Closed-form approximation, eq. (10)-(11): project the weighted mean of the R_i^T onto
+    SO(3) by SVD (R_t = U S V^T; R_a = V U^T, or V H U^T with H = diag(1, 1, -1) when
+    det(R_t) <= 0), which is the chordal L2 mean."""
+    R = np.asarray(rotations, dtype=float)
+    w = _weights(len(R), weights)
+    Rt = np.einsum("k,kji->ij", w, R)  # sum w_i R_i^T
+    U, _, Vt = np.linalg.svd(Rt)
+    V = Vt.T
+    if np.linalg.det(Rt) > 0:
+        return V @ U.T
+    return V @ np.diag([1.0, 1.0, -1.0]) @ U.T
+
+
+def closest_symmetric(T_ref: np.ndarray, T: np.ndarray, symmetries: list[np.ndarray]) -> np.ndarray:
+    """Among T @ S for the object's symmetries S (T_obj_obj', identity included), the pose
+    nearest to T_ref in rotation: distances and means on symmetric objects go modulo S."""
+    best, best_d = T, np.inf
+    for S in symmetries:
+        cand = T @ S
+        d = rotation_distance(T_ref[:3, :3], cand[:3, :3])
+        if d < best_d:
+            best, best_d = cand, d
+    return best
+
+
+def pose_mean(
+    poses: list[np.ndarray], weights: np.ndarray | None = None, *, method: str = "karcher"
+) -> np.ndarray:
+    """Weighted mean pose: eq. (2) for the translations, Karcher (eq. 6-9) or chordal (eq. 10-11)
+    for the rotations."""
+    R = np.array([T[:3, :3] for T in poses])
+    t = np.array([T[:3, 3] for T in poses])
+    rot = karcher_mean(R, weights) if method == "karcher" else chordal_mean(R, weights)
+    return make_T(rot, weighted_translation_mean(t, weights))

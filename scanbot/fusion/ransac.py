@@ -1,0 +1,87 @@
+"""RANSAC on SE(3) (paper §2.2): fuse per-view pose estimates into one.
+
+Hypotheses are the single estimates; an estimate is an inlier of a hypothesis when its
+translation lies within ``translation_threshold_m`` by eq. (1) and its rotation within
+``rotation_threshold_rad`` by eq. (3), both modulo the object's symmetries. The largest consensus
+set (ties: larger summed score) is regressed by the weighted Karcher mean (eq. 6-9) and the
+weighted translation mean (eq. 2); inliers are then re-selected around that mean once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scanbot.fusion.means import closest_symmetric, pose_mean
+from scanbot.geometry.se3 import rotation_distance, translation_distance
+
+
+@dataclass
+class FusionResult:
+    T_base_obj: np.ndarray | None
+    inliers: list[int] = field(default_factory=list)
+    confidence: float = 0.0  # share of the estimates in the consensus
+    no_estimate_reason: str | None = None
+
+
+def check_poses(poses: list[np.ndarray]) -> None:
+    """Reject NaN or non-rigid input poses with a clear message."""
+    for i, T in enumerate(poses):
+        T = np.asarray(T)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise ValueError(f"estimate {i} is not a finite 4x4 transform")
+        R = T[:3, :3]
+        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+            raise ValueError(f"estimate {i} has a rotation part that is not orthonormal with det +1")
+
+
+def ransac_se3(
+    poses: list[np.ndarray],
+    scores: list[float] | None = None,
+    *,
+    translation_threshold_m: float,
+    rotation_threshold_rad: float,
+    min_inliers: int = 3,
+    symmetries: list[np.ndarray] | None = None,
+) -> FusionResult:
+    """Fuse ``poses`` (T_base_obj, one per estimate) weighted by ``scores``."""
+    n = len(poses)
+    if n == 0:
+        return FusionResult(None, no_estimate_reason="no estimates to fuse")
+    check_poses(poses)
+    w = np.ones(n) if scores is None else np.asarray(scores, dtype=float)
+    sym = symmetries or [np.eye(4)]
+
+    def inliers_of(T_ref: np.ndarray) -> tuple[list[int], list[np.ndarray]]:
+        idx, aligned = [], []
+        for i, T in enumerate(poses):
+            Ts = closest_symmetric(T_ref, T, sym)
+            if (
+                translation_distance(Ts[:3, 3], T_ref[:3, 3]) < translation_threshold_m
+                and rotation_distance(Ts[:3, :3], T_ref[:3, :3]) < rotation_threshold_rad
+            ):
+                idx.append(i)
+                aligned.append(Ts)
+        return idx, aligned
+
+    best_idx, best_key = None, (-1, -np.inf)
+    for h in range(n):  # every estimate is a hypothesis: exhaustive, so deterministic
+        idx, _ = inliers_of(poses[h])
+        key = (len(idx), float(w[idx].sum()))
+        if key > best_key:
+            best_idx, best_key = h, key
+    idx, aligned = inliers_of(poses[best_idx])
+    if len(idx) < min_inliers:
+        return FusionResult(
+            None,
+            idx,
+            len(idx) / n,
+            f"no consensus: at most {len(idx)} agreeing estimates, need {min_inliers}",
+        )
+    mean = pose_mean(aligned, w[idx])
+    idx2, aligned2 = inliers_of(mean)  # re-select around the regressed pose
+    if len(idx2) >= len(idx):
+        idx, aligned = idx2, aligned2
+        mean = pose_mean(aligned, w[idx])
+    return FusionResult(mean, idx, len(idx) / n)

@@ -1,0 +1,115 @@
+"""SE(3) tools and means against scipy and hand-built cases; RANSAC among outliers."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from scanbot.fusion.means import chordal_mean, karcher_mean, pose_mean, weighted_translation_mean
+from scanbot.fusion.ransac import ransac_se3
+from scanbot.geometry.se3 import (
+    make_T,
+    rotation_distance,
+    se3_exp,
+    se3_log,
+    so3_exp,
+    so3_log,
+    so3_log_matrix,
+    translation_distance,
+)
+
+
+def test_se3_log_exp_round_trip():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        xi = np.concatenate([rng.normal(0, 0.5, 3), rng.normal(0, 1.0, 3)])
+        xi[3:] *= min(1.0, 3.0 / np.linalg.norm(xi[3:]))  # angle below pi
+        assert np.allclose(se3_log(se3_exp(xi)), xi, atol=1e-9)
+        T = se3_exp(xi)
+        assert np.allclose(se3_exp(se3_log(T)), T, atol=1e-9)
+    # a pure rotation about the origin moves no point on its axis
+    T = se3_exp(np.array([0, 0, 0, 0, 0, 1.0]))
+    assert np.allclose(T[:3, 3], 0)
+
+
+def test_distances_against_scipy():
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        a, b = Rotation.random(2, random_state=rng)
+        expected = (a.inv() * b).magnitude()
+        assert rotation_distance(a.as_matrix(), b.as_matrix()) == pytest.approx(expected, abs=1e-9)
+        # eq. (3) with the matrix log of eq. (4)
+        frob = np.linalg.norm(so3_log_matrix(a.as_matrix().T @ b.as_matrix())) / np.sqrt(2)
+        assert frob == pytest.approx(expected, abs=1e-9)
+    assert translation_distance([0, 0, 0], [3, 4, 0]) == pytest.approx(5.0)
+
+
+def test_karcher_mean_of_symmetric_rotations_is_their_centre():
+    centre = Rotation.from_euler("xyz", [0.3, -0.7, 1.2]).as_matrix()
+    offsets = [np.array(v) * 0.4 for v in ([1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1])]
+    rotations = [centre @ so3_exp(o) for o in offsets]
+    assert rotation_distance(karcher_mean(rotations), centre) < 1e-10
+
+
+def test_karcher_and_chordal_agree_on_tight_clusters_and_match_scipy():
+    rng = np.random.default_rng(2)
+    centre = Rotation.from_euler("xyz", [1.0, 0.2, -2.0]).as_matrix()
+    rotations = np.array([centre @ so3_exp(rng.normal(0, np.radians(2), 3)) for _ in range(40)])
+    weights = rng.uniform(0.5, 1.5, 40)
+    k, c = karcher_mean(rotations, weights), chordal_mean(rotations, weights)
+    assert rotation_distance(k, c) < np.radians(0.01)
+    scipy_mean = Rotation.from_matrix(rotations).mean(weights=weights).as_matrix()  # chordal L2 mean
+    assert rotation_distance(c, scipy_mean) < 1e-9
+
+
+def test_karcher_mean_is_a_critical_point():
+    rng = np.random.default_rng(3)
+    rotations = [so3_exp(rng.normal(0, 0.6, 3)) for _ in range(10)]
+    Ra = karcher_mean(rotations)
+    assert np.linalg.norm(sum(so3_log(Ra.T @ R) for R in rotations)) < 1e-9  # eq. (8) vanishes
+
+
+def test_weighted_translation_mean():
+    t = np.array([[0.0, 0, 0], [1.0, 0, 0]])
+    assert np.allclose(weighted_translation_mean(t, np.array([1.0, 3.0])), [0.75, 0, 0])
+    with pytest.raises(ValueError, match="non-negative"):
+        weighted_translation_mean(t, np.array([0.0, 0.0]))
+
+
+def test_ransac_finds_the_right_cluster_among_60_percent_outliers():
+    rng = np.random.default_rng(4)
+    truth = make_T(Rotation.from_euler("xyz", [0.1, 0.5, -1.0]).as_matrix(), np.array([0.5, 0.0, 0.05]))
+    good = [truth @ se3_exp(np.concatenate([rng.normal(0, 0.001, 3), rng.normal(0, np.radians(0.5), 3)])) for _ in range(20)]
+    bad = [make_T(Rotation.random(random_state=rng).as_matrix(), rng.uniform(0.3, 0.7, 3)) for _ in range(30)]
+    poses = good + bad
+    order = rng.permutation(len(poses))
+    result = ransac_se3([poses[i] for i in order], translation_threshold_m=0.01, rotation_threshold_rad=np.radians(5))
+    inliers = {int(order[i]) for i in result.inliers}
+    assert inliers == set(range(20))
+    assert translation_distance(result.T_base_obj[:3, 3], truth[:3, 3]) < 1e-3
+    assert rotation_distance(result.T_base_obj[:3, :3], truth[:3, :3]) < np.radians(0.5)
+
+
+def test_ransac_symmetric_estimates_count_as_one_cluster():
+    half_turn = make_T(Rotation.from_euler("z", np.pi).as_matrix(), np.zeros(3))
+    truth = make_T(np.eye(3), np.array([0.5, 0.0, 0.0]))
+    poses = [truth, truth @ half_turn, truth, truth @ half_turn]
+    plain = ransac_se3(poses, translation_threshold_m=0.01, rotation_threshold_rad=0.1, min_inliers=3)
+    assert plain.T_base_obj is None and "no consensus" in plain.no_estimate_reason
+    sym = ransac_se3(poses, translation_threshold_m=0.01, rotation_threshold_rad=0.1, min_inliers=3,
+                     symmetries=[np.eye(4), half_turn])
+    assert len(sym.inliers) == 4
+
+
+def test_ransac_rejects_bad_input():
+    assert ransac_se3([], translation_threshold_m=0.01, rotation_threshold_rad=0.1).no_estimate_reason
+    with pytest.raises(ValueError, match="not a finite"):
+        ransac_se3([np.full((4, 4), np.nan)], translation_threshold_m=0.01, rotation_threshold_rad=0.1)
+    skew = np.eye(4)
+    skew[0, 1] = 0.3
+    with pytest.raises(ValueError, match="orthonormal"):
+        ransac_se3([skew], translation_threshold_m=0.01, rotation_threshold_rad=0.1)
+
+
+def test_pose_mean_methods_agree():
+    poses = [make_T(so3_exp(np.array([0.01 * i, 0, 0])), np.array([i, 0, 0.0])) for i in range(3)]
+    assert np.allclose(pose_mean(poses, method="karcher"), pose_mean(poses, method="chordal"), atol=1e-5)
