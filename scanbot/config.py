@@ -213,12 +213,30 @@ class ReconstructionSpec:
 
 
 @dataclass(frozen=True)
+class Line2DSpec:
+    """LINE-2D templates (views on an icosphere over the upper hemisphere, in-plane turns,
+    distances; null distances = the trajectory's stand-off), matching, and RANSAC fusion."""
+
+    subdivisions: int = 2
+    min_elevation_deg: float = 20.0
+    inplane_step_deg: float = 9.0
+    distances_m: tuple[float, ...] | None = None
+    similarity_threshold: float = 80.0
+    matches_per_frame: int = 1  # RANSAC hypotheses: each frame's best match (the paper's)
+    icp: bool = False
+    ransac_translation_threshold_m: float = 0.01
+    ransac_rotation_threshold_deg: float = 15.0  # about twice the template spacing
+    ransac_min_inliers: int = 5
+
+
+@dataclass(frozen=True)
 class EstimationSpec:
     """Which estimators ``scanbot run`` runs, and the single-view frame (null = the middle
     keyframe)."""
 
-    estimators: tuple[str, ...] = ("pca", "ppf")
+    estimators: tuple[str, ...] = ("pca", "ppf", "line2d")
     single_keyframe: int | None = None
+    line2d: Line2DSpec = Line2DSpec()
 
 
 @dataclass(frozen=True)

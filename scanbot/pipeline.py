@@ -33,13 +33,16 @@ from scanbot.estimators import (
     model_cloud,
     parse_estimator_list,
 )
-from scanbot.evaluation.metrics import pose_errors
+from scanbot.estimators.line2d import load_or_build_library
+from scanbot.estimators.refine import select_and_polish
+from scanbot.evaluation.metrics import pose_errors, symmetry_transforms
 from scanbot.evaluation.surface import (
     aligned_surface_distance_m,
     completeness,
     surface_distance_m,
     visible_surface_samples,
 )
+from scanbot.fusion.ransac import ransac_se3
 from scanbot.kinematics import ur5
 from scanbot.models import get_model, load_mesh
 from scanbot.perception.reconstruct import Reconstruction, frame_view, reconstruct
@@ -501,6 +504,14 @@ def run_main(
         obs, extra = observations(stage, scenario)
         results = {}
         for name in names:
+            if name == "line2d":
+                single_entry, multi_entry = run_line2d(stage, scenario, info, model, rlog, progress)
+                results[name] = {"single": single_entry, "multi": multi_entry}
+                if rlog:
+                    for mode, entry in results[name].items():
+                        if entry["T_base_obj"] is not None:
+                            rlog.log_estimate(name, mode, load_mesh(info), np.asarray(entry["T_base_obj"]))
+                continue
             estimator = get_estimator(name)
             results[name] = {}
             for mode in ("single", "multi"):
@@ -544,3 +555,100 @@ def results_table(payload: dict) -> str:
                 f"{'yes' if r['success'] else 'no':>9}{r['time_s'] * 1000:>9.1f}"
             )
     return "\n".join(rows)
+
+
+def run_line2d(
+    stage: ReconstructionStage,
+    scenario: Scenario,
+    info,
+    model: ModelCloud,
+    rlog: RerunLog | None,
+    progress: bool,
+) -> tuple[dict, dict]:
+    """LINE-2D on every frame of the scan: ``single`` = the middle frame's best match, ``multi``
+    = RANSAC on SE(3) over all frames' matches. Returns the two results.json entries."""
+    spec = scenario.estimation.line2d
+    scan = stage.scan
+    distances = spec.distances_m or (scenario.trajectory.standoff_m,)
+    lib = load_or_build_library(info, scan.intrinsics, spec, tuple(distances), progress=progress)
+    estimator = get_estimator("line2d", spec=spec)
+    kin = ur5()
+    n = len(scan.frames)
+    middle = n // 2
+    poses, scores, owners, match_times = [], [], [], []
+    single = None
+    for i in tqdm(range(n), desc="line2d", unit="frame", disable=not progress):
+        frame = scan.load_frame(i)
+        T_base_cam = kin.fk(frame.joints_rad) @ stage.T_tool_cam
+        est, matches = estimator.estimate_frame(lib, frame.rgb, frame.depth_m, scan.intrinsics, T_base_cam)
+        if spec.icp and est.best is not None:
+            est = _icp_on_frame(est, frame, stage, scenario, model)
+        match_times.append(est.time_s)
+        for T, score in est.candidates:
+            poses.append(T)
+            scores.append(score)
+            owners.append(i)
+        if i == middle:
+            single = est
+        if rlog:
+            rlog.log_line2d_frame(i, frame.rgb, matches, lib)
+    T_gt = np.asarray(scan.meta["objects"][scan.meta["target_instance_id"] - 1]["T_base_obj_gt"])
+    single_entry = _entry(single, None, T_gt, model)
+    single_entry.update(frames=[middle], templates=len(lib), template_build_s=lib.build_s)
+    t0 = time.perf_counter()
+    fused = ransac_se3(
+        poses,
+        scores,
+        translation_threshold_m=spec.ransac_translation_threshold_m,
+        rotation_threshold_rad=np.radians(spec.ransac_rotation_threshold_deg),
+        min_inliers=spec.ransac_min_inliers,
+        symmetries=symmetry_transforms(info),
+    )
+    ransac_s = time.perf_counter() - t0
+    multi = Estimate(
+        [] if fused.T_base_obj is None else [(fused.T_base_obj, fused.confidence)],
+        float(np.sum(match_times)) + ransac_s,
+        fused.no_estimate_reason,
+        details={"ransac_s": ransac_s},
+    )
+    multi_entry = _entry(multi, None, T_gt, model)
+    multi_entry.update(
+        frames=sorted({owners[k] for k in fused.inliers}),
+        frames_with_matches=len(set(owners)),
+        estimates=len(poses),
+        ransac_inliers=len(fused.inliers),
+        match_time_per_frame_s=float(np.mean(match_times)),
+        templates=len(lib),
+    )
+    if rlog:
+        inlier_set = set(fused.inliers)
+        rlog.log_line2d_estimates(poses, [k in inlier_set for k in range(len(poses))])
+    return single_entry, multi_entry
+
+
+def _icp_on_frame(
+    est: Estimate, frame: Frame, stage: ReconstructionStage, scenario: Scenario, model: ModelCloud
+) -> Estimate:
+    """LINE-2D's optional refinement: ICP of the model onto the frame's segmented depth."""
+    view = frame_view(
+        frame,
+        intr=stage.scan.intrinsics,
+        T_tool_cam=stage.T_tool_cam,
+        spec=scenario.reconstruction,
+        segmentation=scenario.segmentation,
+    )
+    if view is None:
+        return est
+    cloud = view[3]
+    d = model.info.diameter_m
+    refined = select_and_polish(
+        [T for T, _ in est.candidates],
+        np.asarray(cloud.points),
+        np.asarray(cloud.normals),
+        model,
+        coarse_m=(0.1 * d, 0.03 * d),
+        fine_m=0.02 * d,
+    )
+    return Estimate(
+        [(T, s) for (T, _, _), (_, s) in zip(refined, est.candidates, strict=False)], est.time_s, None
+    )

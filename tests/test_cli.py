@@ -127,6 +127,14 @@ SMALL_RUN = tiny_with(
     camera={"width": 320, "height": 240, "fx": 285.15, "fy": 285.15},
     calibration={"poses": 6},
     trajectory={"frames": 6, "keyframes": 6},
+    estimation={
+        "line2d": {
+            "subdivisions": 1,
+            "inplane_step_deg": 20.0,
+            "similarity_threshold": 70.0,
+            "ransac_min_inliers": 2,
+        }
+    },
 )
 
 
@@ -217,8 +225,8 @@ def test_run_end_to_end(tmp_path, capsys, monkeypatch):
     text = capsys.readouterr().out
     assert code == 0, text
     results = json.loads((out / "results.json").read_text())
-    assert set(results["estimators"]) == {"pca", "ppf"}
-    for name in ("pca", "ppf"):
+    assert set(results["estimators"]) == {"pca", "ppf", "line2d"}
+    for name in ("pca", "ppf", "line2d"):
         for mode in ("single", "multi"):
             entry = results["estimators"][name][mode]
             for key in (
@@ -234,7 +242,9 @@ def test_run_end_to_end(tmp_path, capsys, monkeypatch):
             ):
                 assert key in entry
     assert results["estimators"]["ppf"]["multi"]["success"]
-    assert "ppf       multi" in text
+    assert "ppf       multi" in text and "line2d    multi" in text
+    line2d = results["estimators"]["line2d"]["multi"]
+    assert {"ransac_inliers", "frames", "match_time_per_frame_s", "templates"} <= set(line2d)
     verify_rrd(tmp_path / "run.rrd")
 
 
@@ -250,5 +260,5 @@ def test_run_unknown_estimator_lists_the_known_ones(tmp_path, capsys):
         ]
     )
     err = capsys.readouterr().err
-    assert code == 2 and "unknown estimator(s) sift: choose from pca, ppf" in err
+    assert code == 2 and "unknown estimator(s) sift: choose from line2d, pca, ppf" in err
     assert not (tmp_path / "r").exists()

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scanbot.fusion.means import closest_symmetric, pose_mean
-from scanbot.geometry.se3 import rotation_distance, translation_distance
+from scanbot.fusion.means import pose_mean
+from scanbot.geometry.se3 import make_T
 
 
 @dataclass
@@ -53,25 +53,34 @@ def ransac_se3(
     w = np.ones(n) if scores is None else np.asarray(scores, dtype=float)
     sym = symmetries or [np.eye(4)]
 
-    def inliers_of(T_ref: np.ndarray) -> tuple[list[int], list[np.ndarray]]:
-        idx, aligned = [], []
-        for i, T in enumerate(poses):
-            Ts = closest_symmetric(T_ref, T, sym)
-            if (
-                translation_distance(Ts[:3, 3], T_ref[:3, 3]) < translation_threshold_m
-                and rotation_distance(Ts[:3, :3], T_ref[:3, :3]) < rotation_threshold_rad
-            ):
-                idx.append(i)
-                aligned.append(Ts)
-        return idx, aligned
+    R = np.array([np.asarray(T)[:3, :3] for T in poses])
+    t = np.array([np.asarray(T)[:3, 3] for T in poses])
+    S_R = np.array([S[:3, :3] for S in sym])
+    S_t = np.array([S[:3, 3] for S in sym])
+    # every pose composed with every symmetry: rotations (n, k, 3, 3), translations (n, k, 3)
+    RS = np.einsum("nij,kjl->nkil", R, S_R)
+    tS = np.einsum("nij,kj->nki", R, S_t) + t[:, None, :]
+    cos_thr = np.cos(rotation_threshold_rad)
+
+    def inliers_of(R_ref: np.ndarray, t_ref: np.ndarray) -> tuple[list[int], list[np.ndarray]]:
+        """Estimates within both thresholds of (R_ref, t_ref), each as its nearest symmetric
+        equivalent (eq. 3 is the angle: compared through the trace, cos = (tr - 1) / 2)."""
+        cos = (np.einsum("ij,nkij->nk", R_ref, RS) - 1.0) / 2.0
+        k = np.argmax(cos, axis=1)
+        rows = np.arange(len(poses))
+        ok = (cos[rows, k] > cos_thr) & (
+            np.linalg.norm(tS[rows, k] - t_ref, axis=1) < translation_threshold_m
+        )
+        idx = [int(i) for i in np.nonzero(ok)[0]]
+        return idx, [make_T(RS[i, k[i]], tS[i, k[i]]) for i in idx]
 
     best_idx, best_key = None, (-1, -np.inf)
     for h in range(n):  # every estimate is a hypothesis: exhaustive, so deterministic
-        idx, _ = inliers_of(poses[h])
+        idx, _ = inliers_of(R[h], t[h])
         key = (len(idx), float(w[idx].sum()))
         if key > best_key:
             best_idx, best_key = h, key
-    idx, aligned = inliers_of(poses[best_idx])
+    idx, aligned = inliers_of(R[best_idx], t[best_idx])
     if len(idx) < min_inliers:
         return FusionResult(
             None,
@@ -80,7 +89,7 @@ def ransac_se3(
             f"no consensus: at most {len(idx)} agreeing estimates, need {min_inliers}",
         )
     mean = pose_mean(aligned, w[idx])
-    idx2, aligned2 = inliers_of(mean)  # re-select around the regressed pose
+    idx2, aligned2 = inliers_of(mean[:3, :3], mean[:3, 3])  # re-select around the regressed pose
     if len(idx2) >= len(idx):
         idx, aligned = idx2, aligned2
         mean = pose_mean(aligned, w[idx])

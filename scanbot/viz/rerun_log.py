@@ -286,6 +286,41 @@ class RerunLog:
             static=True,
         )
 
+    # -- LINE-2D ------------------------------------------------------------------------------
+
+    def log_line2d_frame(self, index: int, rgb: np.ndarray, matches, lib) -> None:
+        """The frame with its matched templates' boxes, best first, labelled by similarity."""
+        self.rec.set_time("frame", sequence=index)
+        self.rec.log("line2d/image", rr.Image(rgb).compress(jpeg_quality=85))
+        if matches:
+            boxes = [[m.x, m.y, lib.boxes[m.template][2], lib.boxes[m.template][3]] for m in matches]
+            self.rec.log(
+                "line2d/image/matches",
+                rr.Boxes2D(
+                    array=boxes,
+                    array_format=rr.Box2DFormat.XYWH,
+                    labels=[f"{m.similarity:.1f} %" for m in matches],
+                    colors=[(0, 230, 90)] + [(230, 200, 0)] * (len(matches) - 1),
+                ),
+            )
+        else:
+            self.rec.log("line2d/image/matches", rr.Clear(recursive=False))
+
+    def log_line2d_estimates(self, poses: list[np.ndarray], inlier: list[bool]) -> None:
+        """Per-view estimates as small axes, RANSAC inliers green and outliers red."""
+        if not poses:
+            return
+        origins = np.array([T[:3, 3] for T in poses])
+        for axis, name in enumerate(("x", "y", "z")):
+            vectors = np.array([T[:3, axis] * 0.02 for T in poses])
+            colors = [(40, 200, 80) if ok else (220, 50, 50) for ok in inlier]
+            self.rec.log(
+                f"world/line2d/estimates/{name}",
+                rr.CoordinateFrame(BASE_FRAME),
+                rr.Arrows3D(origins=origins, vectors=vectors, colors=colors, radii=0.0005),
+                static=True,
+            )
+
 
 @contextmanager
 def optional_recording(path: Path | None, name: str) -> Iterator[RerunLog | None]:

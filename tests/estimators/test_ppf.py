@@ -89,5 +89,5 @@ def test_no_estimate_reasons():
 
 def test_estimator_names():
     assert parse_estimator_list("pca, ppf") == ["pca", "ppf"]
-    with pytest.raises(ScanbotError, match="choose from pca, ppf"):
+    with pytest.raises(ScanbotError, match="choose from line2d, pca, ppf"):
         parse_estimator_list("pca,sift")

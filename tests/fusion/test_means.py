@@ -45,7 +45,9 @@ def test_distances_against_scipy():
 
 def test_karcher_mean_of_symmetric_rotations_is_their_centre():
     centre = Rotation.from_euler("xyz", [0.3, -0.7, 1.2]).as_matrix()
-    offsets = [np.array(v) * 0.4 for v in ([1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1])]
+    offsets = [
+        np.array(v) * 0.4 for v in ([1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1])
+    ]
     rotations = [centre @ so3_exp(o) for o in offsets]
     assert rotation_distance(karcher_mean(rotations), centre) < 1e-10
 
@@ -78,11 +80,16 @@ def test_weighted_translation_mean():
 def test_ransac_finds_the_right_cluster_among_60_percent_outliers():
     rng = np.random.default_rng(4)
     truth = make_T(Rotation.from_euler("xyz", [0.1, 0.5, -1.0]).as_matrix(), np.array([0.5, 0.0, 0.05]))
-    good = [truth @ se3_exp(np.concatenate([rng.normal(0, 0.001, 3), rng.normal(0, np.radians(0.5), 3)])) for _ in range(20)]
+    good = [
+        truth @ se3_exp(np.concatenate([rng.normal(0, 0.001, 3), rng.normal(0, np.radians(0.5), 3)]))
+        for _ in range(20)
+    ]
     bad = [make_T(Rotation.random(random_state=rng).as_matrix(), rng.uniform(0.3, 0.7, 3)) for _ in range(30)]
     poses = good + bad
     order = rng.permutation(len(poses))
-    result = ransac_se3([poses[i] for i in order], translation_threshold_m=0.01, rotation_threshold_rad=np.radians(5))
+    result = ransac_se3(
+        [poses[i] for i in order], translation_threshold_m=0.01, rotation_threshold_rad=np.radians(5)
+    )
     inliers = {int(order[i]) for i in result.inliers}
     assert inliers == set(range(20))
     assert translation_distance(result.T_base_obj[:3, 3], truth[:3, 3]) < 1e-3
@@ -95,8 +102,13 @@ def test_ransac_symmetric_estimates_count_as_one_cluster():
     poses = [truth, truth @ half_turn, truth, truth @ half_turn]
     plain = ransac_se3(poses, translation_threshold_m=0.01, rotation_threshold_rad=0.1, min_inliers=3)
     assert plain.T_base_obj is None and "no consensus" in plain.no_estimate_reason
-    sym = ransac_se3(poses, translation_threshold_m=0.01, rotation_threshold_rad=0.1, min_inliers=3,
-                     symmetries=[np.eye(4), half_turn])
+    sym = ransac_se3(
+        poses,
+        translation_threshold_m=0.01,
+        rotation_threshold_rad=0.1,
+        min_inliers=3,
+        symmetries=[np.eye(4), half_turn],
+    )
     assert len(sym.inliers) == 4
 
 

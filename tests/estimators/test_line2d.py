@@ -1,0 +1,87 @@
+"""LINE-2D: pose recovery from a rendered view of a known pose, and the template cache."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from scanbot.config import Line2DSpec
+from scanbot.estimators import model_cloud
+from scanbot.estimators.line2d import _template_world, load_or_build_library, match_frame, view_directions
+from scanbot.evaluation.metrics import pose_errors
+from scanbot.geometry.camera import Intrinsics, convert_camera_axes
+from scanbot.geometry.se3 import inv_T, look_at, make_T, quat_wxyz_from_R, rpy_to_R
+from scanbot.models import get_model
+from scanbot.sim.camera import RGBDRenderer
+
+INTR = Intrinsics(width=320, height=240, fx=285.15, fy=285.15, cx=159.5, cy=119.5)
+SPEC = Line2DSpec(subdivisions=1, min_elevation_deg=30.0, inplane_step_deg=15.0, similarity_threshold=70.0)
+
+
+@pytest.fixture(autouse=True)
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("SCANBOT_CACHE_DIR", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+def render(info, T_obj_cam):
+    world = _template_world(info, INTR)
+    data = mujoco.MjData(world.model)
+    T_mj = convert_camera_axes(T_obj_cam)
+    data.mocap_pos[0] = T_mj[:3, 3]
+    data.mocap_quat[0] = quat_wxyz_from_R(T_mj[:3, :3])
+    mujoco.mj_forward(world.model, data)
+    renderer = RGBDRenderer(world)
+    rgb, depth, _ = renderer.render(data)
+    renderer.close()
+    return rgb, depth
+
+
+def test_view_directions_cover_the_upper_sphere():
+    v = view_directions(2, 20.0)
+    assert np.allclose(np.linalg.norm(v, axis=1), 1.0)
+    assert np.all(v[:, 2] >= np.sin(np.radians(20.0)) - 1e-9)
+    assert len(v) > 40
+
+
+@pytest.mark.parametrize("name", ["pvc_valve", "pvc_tee"])
+def test_pose_recovery_from_a_rendered_view(name):
+    info = get_model(name)
+    lib = load_or_build_library(info, INTR, SPEC, (0.45,), progress=False)
+    # a template's viewing direction, but 3 cm farther, the camera turned 3 degrees off the
+    # 15-degree in-plane grid and tilted so that the object sits 2.5 degrees off the optical axis:
+    # the recovered pose may be off by the 3 degrees of in-plane quantization, plus perspective
+    direction = view_directions(SPEC.subdivisions, SPEC.min_elevation_deg)[2]
+    T_obj_cam = look_at(0.48 * direction, np.zeros(3)) @ make_T(
+        rpy_to_R(np.radians([2.0, -1.5, 3.0])), np.zeros(3)
+    )
+    rgb, depth = render(info, T_obj_cam)
+    matches = match_frame(lib, rgb, depth, INTR, SPEC)
+    assert matches
+    err = pose_errors(matches[0].T_cam_obj, inv_T(T_obj_cam), info, model_cloud(info).vertices)
+    assert err.rot_err_deg < 5.0
+    assert err.trans_err_mm < 5.0
+
+
+def test_template_cache_round_trip_and_rebuild(cache):
+    info = get_model("pvc_elbow")
+    spec = Line2DSpec(subdivisions=0, min_elevation_deg=20.0, inplane_step_deg=90.0)
+    built = load_or_build_library(info, INTR, spec, (0.45,), progress=False)
+    assert not built.from_cache and len(built) > 0
+    loaded = load_or_build_library(info, INTR, spec, (0.45,), progress=False)
+    assert loaded.from_cache and len(loaded) == len(built)
+    assert np.allclose(loaded.R_cam_obj, built.R_cam_obj)
+    assert all(np.array_equal(a, b) for a, b in zip(loaded.masks, built.masks, strict=True))
+    folder = next((cache / "line2d").iterdir())
+    (folder / "meta.npz").write_bytes(b"garbage")
+    rebuilt = load_or_build_library(info, INTR, spec, (0.45,), progress=False)
+    assert not rebuilt.from_cache and len(rebuilt) == len(built)
+    # another camera is another library
+    other = Intrinsics(width=320, height=240, fx=300.0, fy=300.0, cx=159.5, cy=119.5)
+    assert not load_or_build_library(info, other, spec, (0.45,), progress=False).from_cache
+
+
+def test_blank_frame_has_no_match():
+    info = get_model("pvc_valve")
+    lib = load_or_build_library(info, INTR, SPEC, (0.45,), progress=False)
+    blank = np.full((240, 320, 3), 40, np.uint8)
+    assert match_frame(lib, blank, np.zeros((240, 320), np.float32), INTR, SPEC) == []
