@@ -52,6 +52,19 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd")
     run.add_argument("--seed", type=int, default=None)
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    cmp = sub.add_parser(
+        "compare", help="repeated trials: the paper's Table 2 and Fig. 7, ground-truth statistics, sweeps"
+    )
+    cmp.add_argument("scenarios", type=Path, nargs="+")
+    cmp.add_argument("--trials", type=int, required=True, help="trials per scenario (and sweep value)")
+    cmp.add_argument("--out", type=Path, required=True, help="experiment directory (resumable)")
+    cmp.add_argument("--workers", type=int, default=2)
+    cmp.add_argument("--executor", default="local", help="local (process pool) or ray")
+    cmp.add_argument(
+        "--sweep", default=None, metavar="KEY=V1,V2,...", help="e.g. encoders.latency_s=0,0.01,0.02"
+    )
+    cmp.add_argument("--estimators", default=None, help="comma-separated (default: the scenario's)")
+    cmp.add_argument("--quiet", action="store_true")
     return parser
 
 
@@ -155,6 +168,28 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from scanbot.config import load_scenario
+    from scanbot.estimators import parse_estimator_list
+    from scanbot.pipeline import run_compare
+
+    names = parse_estimator_list(args.estimators) if args.estimators is not None else None
+    scenarios = [load_scenario(p) for p in args.scenarios]
+    _, table = run_compare(
+        scenarios,
+        args.out,
+        trials=args.trials,
+        workers=args.workers,
+        executor=args.executor,
+        sweep=args.sweep,
+        estimators=names,
+        progress=not args.quiet,
+    )
+    print(table)
+    print(f"-> {args.out / 'summary.csv'}, {args.out / 'table.md'}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from scanbot.errors import ScanbotError
@@ -165,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
             "calibrate": _cmd_calibrate,
             "reconstruct": _cmd_reconstruct,
             "run": _cmd_run,
+            "compare": _cmd_compare,
         }
         return commands[args.command](args)
     except ScanbotError as exc:

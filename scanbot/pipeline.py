@@ -23,7 +23,7 @@ from scanbot.calibration import (
     pose_error,
     write_handeye,
 )
-from scanbot.config import Scenario
+from scanbot.config import Scenario, scenario_from_dict
 from scanbot.errors import OutputError, ScanbotError
 from scanbot.estimators import (
     Estimate,
@@ -338,7 +338,6 @@ def reconstruction_stage(
     else:
         handeye, handeye_source = ensure_handeye(scenario, out_dir / "calibration")
     notes.append(f"hand-eye calibration: {handeye_source}")
-    T_tool_cam = T_tool_cam_for_pipeline(scenario, handeye)
 
     if scan_dir is None:
         scan_dir = out_dir / "scan"
@@ -353,6 +352,24 @@ def reconstruction_stage(
     fingerprint = _reconstruction_fingerprint(scenario, scan.meta["fingerprint"], handeye)
     if (out_dir / "reconstruction.json").is_file():
         check_same_result(out_dir / "reconstruction.json", fingerprint=fingerprint, what="reconstruction")
+    stage = reconstruct_scan(scenario, scan, handeye, handeye_source=handeye_source, rlog=rlog)
+    stage.report = {"fingerprint": fingerprint, "scan_dir": str(scan_dir), **stage.report}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tmp_ply = out_dir / f".reconstruction.tmp-{os.getpid()}.ply"
+    if not o3d.io.write_point_cloud(str(tmp_ply), stage.reconstruction.to_point_cloud(), write_ascii=False):
+        raise OutputError(f"could not write {tmp_ply}")
+    os.replace(tmp_ply, out_dir / "reconstruction.ply")
+    write_json_atomic(out_dir / "reconstruction.json", stage.report)
+    stage.notes = notes + stage.notes
+    return stage
+
+
+def reconstruct_scan(
+    scenario: Scenario, scan, handeye: dict, *, handeye_source: str = "given", rlog: RerunLog | None = None
+) -> ReconstructionStage:
+    """Reconstruct the keyframes of a scan (on disk or in memory) with the given calibration;
+    writes nothing."""
+    T_tool_cam = T_tool_cam_for_pipeline(scenario, handeye)
 
     t0 = time.perf_counter()
     frames = {i: scan.load_frame(i) for i in scan.meta["keyframes"]}
@@ -381,10 +398,8 @@ def reconstruction_stage(
     report = reconstruction_report(rec, frames, scan, T_tool_cam=T_tool_cam)
     report = {
         "format": RECONSTRUCTION_FORMAT,
-        "fingerprint": fingerprint,
         "scenario": scenario.name,
         "seed": scenario.seed,
-        "scan_dir": str(scan_dir),
         "refine": scenario.reconstruction.refine,
         "handeye": {
             "source": handeye_source,
@@ -398,13 +413,7 @@ def reconstruction_stage(
         "reconstruction_time_s": reconstruct_s,
         **report,
     }
-    out_dir.mkdir(parents=True, exist_ok=True)
-    tmp_ply = out_dir / f".reconstruction.tmp-{os.getpid()}.ply"
-    if not o3d.io.write_point_cloud(str(tmp_ply), rec.to_point_cloud(), write_ascii=False):
-        raise OutputError(f"could not write {tmp_ply}")
-    os.replace(tmp_ply, out_dir / "reconstruction.ply")
-    write_json_atomic(out_dir / "reconstruction.json", report)
-    return ReconstructionStage(report, notes + rec.skipped, rec, frames, scan, T_tool_cam)
+    return ReconstructionStage(report, list(rec.skipped), rec, frames, scan, T_tool_cam)
 
 
 def log_calibration(rlog: RerunLog, scenario: Scenario, result: HandEyeResult) -> None:
@@ -497,48 +506,62 @@ def run_main(
     _check_reconstruct_dir(out_dir, False, extra={"results.json"})
     with optional_recording(rerun_path, f"run-{scenario.name}-{scenario.seed}") as rlog:
         stage = reconstruction_stage(scenario, out_dir, rlog=rlog, progress=progress)
-        target = stage.scan.meta["objects"][stage.scan.meta["target_instance_id"] - 1]
-        info = get_model(target["model"])
-        model = model_cloud(info)
-        T_gt = np.asarray(target["T_base_obj_gt"])
-        obs, extra = observations(stage, scenario)
-        results = {}
-        for name in names:
-            if name == "line2d":
-                single_entry, multi_entry = run_line2d(stage, scenario, info, model, rlog, progress)
-                results[name] = {"single": single_entry, "multi": multi_entry}
-                if rlog:
-                    for mode, entry in results[name].items():
-                        if entry["T_base_obj"] is not None:
-                            rlog.log_estimate(name, mode, load_mesh(info), np.asarray(entry["T_base_obj"]))
-                continue
-            estimator = get_estimator(name)
-            results[name] = {}
-            for mode in ("single", "multi"):
-                if obs[mode] is None:
-                    est = Estimate(
-                        [], 0.0, f"keyframe {extra['single_frame']} has no object pixels after segmentation"
-                    )
-                else:
-                    est = estimator.estimate(obs[mode], model)
-                results[name][mode] = _entry(est, obs[mode], T_gt, model)
-                if rlog and est.best is not None:
-                    rlog.log_estimate(name, mode, load_mesh(info), est.best)
-        payload = {
-            "format": RESULTS_FORMAT,
-            "scenario": scenario.name,
-            "seed": scenario.seed,
-            "object": info.name,
-            "single_frame": extra["single_frame"],
-            "reconstruction": {
-                k: stage.report[k]
-                for k in ("points", "mean_surface_distance_mm", "p95_surface_distance_mm", "completeness_2mm")
-            },
-            "handeye": stage.report["handeye"],
-            "estimators": results,
-        }
+        payload = estimate_all(stage, scenario, names, rlog=rlog, progress=progress)
         write_json_atomic(out_dir / "results.json", payload)
     return payload, stage.notes
+
+
+def estimate_all(
+    stage: ReconstructionStage,
+    scenario: Scenario,
+    names: list[str],
+    *,
+    rlog: RerunLog | None = None,
+    progress: bool = False,
+) -> dict:
+    """Every named estimator in single and multi mode on a reconstructed scan: the
+    results.json payload (nothing is written)."""
+    target = stage.scan.meta["objects"][stage.scan.meta["target_instance_id"] - 1]
+    info = get_model(target["model"])
+    model = model_cloud(info)
+    T_gt = np.asarray(target["T_base_obj_gt"])
+    obs, extra = observations(stage, scenario)
+    results = {}
+    for name in names:
+        if name == "line2d":
+            single_entry, multi_entry = run_line2d(stage, scenario, info, model, rlog, progress)
+            results[name] = {"single": single_entry, "multi": multi_entry}
+            if rlog:
+                for mode, entry in results[name].items():
+                    if entry["T_base_obj"] is not None:
+                        rlog.log_estimate(name, mode, load_mesh(info), np.asarray(entry["T_base_obj"]))
+            continue
+        estimator = get_estimator(name)
+        results[name] = {}
+        for mode in ("single", "multi"):
+            if obs[mode] is None:
+                est = Estimate(
+                    [], 0.0, f"keyframe {extra['single_frame']} has no object pixels after segmentation"
+                )
+            else:
+                est = estimator.estimate(obs[mode], model)
+            results[name][mode] = _entry(est, obs[mode], T_gt, model)
+            if rlog and est.best is not None:
+                rlog.log_estimate(name, mode, load_mesh(info), est.best)
+    payload = {
+        "format": RESULTS_FORMAT,
+        "scenario": scenario.name,
+        "seed": scenario.seed,
+        "object": info.name,
+        "single_frame": extra["single_frame"],
+        "reconstruction": {
+            k: stage.report[k]
+            for k in ("points", "mean_surface_distance_mm", "p95_surface_distance_mm", "completeness_2mm")
+        },
+        "handeye": stage.report["handeye"],
+        "estimators": results,
+    }
+    return payload
 
 
 def results_table(payload: dict) -> str:
@@ -652,3 +675,57 @@ def _icp_on_frame(
     return Estimate(
         [(T, s) for (T, _, _), (_, s) in zip(refined, est.candidates, strict=False)], est.time_s, None
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# Experiments
+
+
+def run_compare(
+    scenarios: list[Scenario],
+    out_dir: Path,
+    *,
+    trials: int,
+    workers: int = 2,
+    executor: str = "local",
+    sweep: str | None = None,
+    estimators: list[str] | None = None,
+    progress: bool = True,
+) -> tuple[list[dict], str]:
+    """Repeated trials per scenario (and sweep value); writes trials/, summary.csv, table.md and
+    the figures into ``out_dir``. Returns the summary rows and the markdown table."""
+    from scanbot.evaluation import experiment, report
+
+    if trials < 1:
+        raise ScanbotError(f"--trials must be at least 1, got {trials}")
+    if workers < 1:
+        raise ScanbotError(f"--workers must be at least 1, got {workers}")
+    if executor not in ("local", "ray"):
+        raise ScanbotError(f"--executor must be 'local' or 'ray', got '{executor}'")
+    names = list(estimators or scenarios[0].estimation.estimators)
+    parse_estimator_list(",".join(names))
+    parsed = experiment.parse_sweep(sweep, scenarios[0]) if sweep else None
+    tasks, config = experiment.plan_tasks(scenarios, trials, parsed, names)
+    out_dir = Path(out_dir)
+    experiment.prepare_output(out_dir, config)
+    handeyes: dict[str, dict] = {}
+    for task in tasks:  # one calibration per variant, as on a real robot, cached on disk
+        if task["label"] not in handeyes:
+            base = scenario_from_dict({**task["scenario"], "seed": task["scenario"]["seed"] - task["trial"]})
+            safe = experiment.trial_path(out_dir, task).parent.name
+            handeyes[task["label"]], _ = ensure_handeye(base, out_dir / "calibration" / safe)
+        task["handeye"] = handeyes[task["label"]]
+    results = experiment.run_tasks(tasks, out_dir, workers=workers, executor=executor, progress=progress)
+    rows = experiment.summarize(results)
+    report.write_csv(rows, out_dir / "summary.csv")
+    table = report.table_markdown(rows)
+    failures = [r for r in results if r["failed"]]
+    if failures:
+        table += f"\n{len(failures)} trial(s) failed:\n" + "\n".join(
+            f"- {r['label']} trial {r['trial']} (seed {r['seed']}): {r['error']}" for r in failures
+        )
+    (out_dir / "table.md").write_text(table + "\n")
+    report.plot_histograms(rows, out_dir)
+    if parsed:
+        report.plot_sweep(rows, parsed.key, out_dir)
+    return rows, table

@@ -94,6 +94,23 @@ def _matrix(T: np.ndarray) -> list[list[float]]:
     return np.asarray(T, dtype=float).tolist()
 
 
+def frame_meta(frame: Frame, file_name: str) -> dict:
+    """A frame's entry in scan.json."""
+    return {
+        "index": frame.index,
+        "time_s": frame.time_s,
+        "keyframe": frame.is_keyframe,
+        "joints_rad": frame.joints_rad.tolist(),
+        "joints_true_rad": frame.joints_true_rad.tolist(),
+        "T_base_cam_gt": _matrix(frame.T_base_cam_gt),
+        "T_base_obj_gt": [_matrix(T) for T in frame.T_base_obj_gt],
+        "target_pixels": int((frame.mask == 1).sum()),
+        "rgb": f"rgb/{file_name}",
+        "depth": f"depth/{file_name}",
+        "mask": f"mask/{file_name}",
+    }
+
+
 class ScanWriter:
     """Writes frames as they arrive (PNG encoding on worker threads) and publishes the scan on
     ``commit``; ``abort`` (or leaving the with-block by an exception) leaves nothing behind."""
@@ -128,21 +145,7 @@ class ScanWriter:
         self._jobs.append(self._pool.submit(self._write, f"rgb/{name}", frame.rgb[..., ::-1], PNG_FAST))
         self._jobs.append(self._pool.submit(self._write, f"depth/{name}", depth_units, PNG_FAST))
         self._jobs.append(self._pool.submit(self._write, f"mask/{name}", frame.mask, PNG_MASK))
-        self.frames.append(
-            {
-                "index": frame.index,
-                "time_s": frame.time_s,
-                "keyframe": frame.is_keyframe,
-                "joints_rad": frame.joints_rad.tolist(),
-                "joints_true_rad": frame.joints_true_rad.tolist(),
-                "T_base_cam_gt": _matrix(frame.T_base_cam_gt),
-                "T_base_obj_gt": [_matrix(T) for T in frame.T_base_obj_gt],
-                "target_pixels": int((frame.mask == 1).sum()),
-                "rgb": f"rgb/{name}",
-                "depth": f"depth/{name}",
-                "mask": f"mask/{name}",
-            }
-        )
+        self.frames.append(frame_meta(frame, name))
 
     def commit(self) -> Path:
         """Finish the writes, check the scan saw its object, and move it into place."""
@@ -215,3 +218,25 @@ def load_scan(path: Path) -> ScanRecord:
     i = meta["intrinsics"]
     intr = Intrinsics(i["width"], i["height"], i["fx"], i["fy"], i["cx"], i["cy"])
     return ScanRecord(path=path, meta=meta, intrinsics=intr)
+
+
+@dataclass
+class MemoryScan:
+    """A scan held in memory (experiments: no PNG round trip), with ScanRecord's interface."""
+
+    meta: dict
+    intrinsics: Intrinsics
+    _frames: list[Frame]
+    path: Path | None = None
+
+    @classmethod
+    def capture(cls, header: dict, frames: list[Frame], intrinsics: Intrinsics) -> MemoryScan:
+        meta = {**header, "frames": [frame_meta(f, f"{f.index:06d}.png") for f in frames]}
+        return cls(meta, intrinsics, frames)
+
+    @property
+    def frames(self) -> list[dict]:
+        return self.meta["frames"]
+
+    def load_frame(self, index: int) -> Frame:
+        return self._frames[index]

@@ -1,0 +1,152 @@
+"""Experiment reports: summary.csv, table.md laid out like the paper's Table 2, histograms like
+its Fig. 7, and error-versus-parameter plots for sweeps (matplotlib, Agg backend)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+CSV_COLUMNS = (
+    "variant", "scenario", "sweep_value", "estimator", "mode", "trials", "estimates", "failed_trials",
+    "deviation_position_m", "deviation_rotation", "rot_err_deg_median", "rot_err_deg_p95",
+    "trans_err_mm_median", "trans_err_mm_p95", "add_s_mm_median", "success_rate", "time_s_median",
+)  # fmt: skip
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def write_csv(rows: list[dict], path: Path) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, extrasaction="ignore")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow(row)
+    _atomic_write(path, buf.getvalue().encode())
+
+
+def _cell(rows: list[dict], variant: str, estimator: str, key: str, fmt: str) -> str:
+    vals = {r["mode"]: r.get(key) for r in rows if r["variant"] == variant and r["estimator"] == estimator}
+    m, s = vals.get("multi"), vals.get("single")
+    return f"{'–' if m is None else format(m, fmt)} / {'–' if s is None else format(s, fmt)}"
+
+
+def table_markdown(rows: list[dict]) -> str:
+    """Per variant: the paper's Table 2 (deviation from the median, cells multiple / single),
+    then the ground-truth statistics the paper could not measure."""
+    out = []
+    variants = list(dict.fromkeys(r["variant"] for r in rows))
+    estimators = list(dict.fromkeys(r["estimator"] for r in rows))
+    for v in variants:
+        trials = max(r["trials"] for r in rows if r["variant"] == v)
+        out.append(f"### {v} ({trials} trials)\n")
+        out.append("Average deviation from the result median (paper's Table 2), multiple / single:\n")
+        out.append("| DOF type | " + " | ".join(e.upper() for e in estimators) + " |")
+        out.append("|---|" + "---|" * len(estimators))
+        out.append(
+            "| Position (eq. 1, m) | "
+            + " | ".join(_cell(rows, v, e, "deviation_position_m", ".4f") for e in estimators)
+            + " |"
+        )
+        out.append(
+            "| Rotation (eq. 3) | "
+            + " | ".join(_cell(rows, v, e, "deviation_rotation", ".4f") for e in estimators)
+            + " |"
+        )
+        out.append("\nGround truth, multiple / single:\n")
+        out.append("| statistic | " + " | ".join(e.upper() for e in estimators) + " |")
+        out.append("|---|" + "---|" * len(estimators))
+        for key, label, fmt in (
+            ("rot_err_deg_median", "rotation error median (deg)", ".2f"),
+            ("rot_err_deg_p95", "rotation error p95 (deg)", ".2f"),
+            ("trans_err_mm_median", "translation error median (mm)", ".2f"),
+            ("trans_err_mm_p95", "translation error p95 (mm)", ".2f"),
+            ("add_s_mm_median", "ADD-S median (mm)", ".2f"),
+            ("success_rate", "success rate (MSSD < 0.1 d)", ".2f"),
+            ("time_s_median", "run time median (s)", ".3f"),
+        ):
+            out.append(f"| {label} | " + " | ".join(_cell(rows, v, e, key, fmt) for e in estimators) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
+def plot_histograms(rows: list[dict], out_dir: Path) -> list[Path]:
+    """Fig. 7: per variant and estimator, deviation from the median, single and multi overlaid."""
+    paths = []
+    for v in dict.fromkeys(r["variant"] for r in rows):
+        for e in dict.fromkeys(r["estimator"] for r in rows):
+            sel = {
+                r["mode"]: r
+                for r in rows
+                if r["variant"] == v and r["estimator"] == e and "_position_deviations" in r
+            }
+            if not sel:
+                continue
+            fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+            for ax, key, title in (
+                (axes[0], "_position_deviations", "position (m, eq. 1)"),
+                (axes[1], "_rotation_deviations", "rotation (eq. 3)"),
+            ):
+                for mode, color in (("single", "tab:orange"), ("multi", "tab:blue")):
+                    if mode in sel:
+                        ax.hist(sel[mode][key], bins=20, alpha=0.6, color=color, label=mode)
+                ax.set_title(f"{e.upper()}: deviation from median, {title}", fontsize=9)
+                ax.legend(fontsize=8)
+            fig.tight_layout()
+            safe = "".join(c if c.isalnum() or c in "-_.=@" else "_" for c in v)
+            path = out_dir / f"hist_{safe}_{e}.png"
+            buf = io.BytesIO()
+            fig.savefig(buf, format="png", dpi=110)
+            plt.close(fig)
+            _atomic_write(path, buf.getvalue())
+            paths.append(path)
+    return paths
+
+
+def plot_sweep(rows: list[dict], key: str, out_dir: Path) -> list[Path]:
+    """Per scenario: median rotation and translation error against the swept value."""
+    paths = []
+    for scenario in dict.fromkeys(r["scenario"] for r in rows):
+        sel = [r for r in rows if r["scenario"] == scenario and "rot_err_deg_median" in r]
+        if not sel:
+            continue
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+        for e in dict.fromkeys(r["estimator"] for r in sel):
+            for mode, style in (("single", "--"), ("multi", "-")):
+                pts = sorted(
+                    (r["sweep_value"], r["rot_err_deg_median"], r["trans_err_mm_median"])
+                    for r in sel
+                    if r["estimator"] == e and r["mode"] == mode and _is_number(r["sweep_value"])
+                )
+                if pts:
+                    x = [p[0] for p in pts]
+                    axes[0].plot(x, [p[1] for p in pts], style, marker="o", label=f"{e}/{mode}")
+                    axes[1].plot(x, [p[2] for p in pts], style, marker="o", label=f"{e}/{mode}")
+        axes[0].set_ylabel("rotation error median (deg)")
+        axes[1].set_ylabel("translation error median (mm)")
+        for ax in axes:
+            ax.set_xlabel(key)
+            ax.set_yscale("log")
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        path = out_dir / f"sweep_{scenario}_{key}.png"
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110)
+        plt.close(fig)
+        _atomic_write(path, buf.getvalue())
+        paths.append(path)
+    return paths
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
