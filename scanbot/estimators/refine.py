@@ -18,6 +18,7 @@ from scanbot.estimators.base import ModelCloud
 from scanbot.geometry.se3 import inv_T, make_T, so3_exp
 
 _TREES: dict[int, tuple[ModelCloud, cKDTree]] = {}
+MAX_STEP_RAD = np.radians(10.0)
 
 
 def _tree(model: ModelCloud) -> cKDTree:
@@ -52,10 +53,9 @@ def refine_pose(
     T = inv_T(T_base_obj)  # T_obj_base: moves observed points into the model frame
     distances = max_correspondence_m if isinstance(max_correspondence_m, tuple) else (max_correspondence_m,)
     fitness, rmse = 0.0, np.inf
-    iterations_run = 0
     for distance in distances:
+        max_step_m = distance  # a step never jumps farther than the correspondences reach
         for _ in range(iterations):
-            iterations_run += 1
             p = points_base @ T[:3, :3].T + T[:3, 3]
             n_src = normals_base @ T[:3, :3].T
             dist, idx = tree.query(p, k=neighbours, distance_upper_bound=distance)
@@ -77,8 +77,16 @@ def refine_pose(
             c = 4.685 * max(np.median(np.abs(r)) / 0.6745, 1e-5)  # Tukey biweight, robust scale
             w = np.where(np.abs(r) < c, (1 - (r / c) ** 2) ** 2, 0.0)
             A = np.hstack([np.cross(src, n), n])
-            H = (A * w[:, None]).T @ A + 1e-12 * np.eye(6)
+            H = (A * w[:, None]).T @ A
+            # damping: a flat or cylindrical patch leaves directions unconstrained; keep them still
+            H += (1e-6 * np.trace(H) + 1e-12) * np.eye(6)
             x = -np.linalg.solve(H, (A * w[:, None]).T @ r)
+            scale = min(
+                1.0,
+                max_step_m / max(np.linalg.norm(x[3:]), 1e-12),
+                MAX_STEP_RAD / max(np.linalg.norm(x[:3]), 1e-12),
+            )
+            x *= scale
             step = make_T(so3_exp(x[:3]), x[3:])
             T = step @ T
             fitness = len(rows) / len(points_base)

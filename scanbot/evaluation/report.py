@@ -99,7 +99,9 @@ def plot_histograms(rows: list[dict], out_dir: Path) -> list[Path]:
             ):
                 for mode, color in (("single", "tab:orange"), ("multi", "tab:blue")):
                     if mode in sel:
-                        ax.hist(sel[mode][key], bins=20, alpha=0.6, color=color, label=mode)
+                        values = sel[mode][key]
+                        spread = max(values) - min(values) if values else 0.0
+                        ax.hist(values, bins=20 if spread > 1e-12 else 1, alpha=0.6, color=color, label=mode)
                 ax.set_title(f"{e.upper()}: deviation from median, {title}", fontsize=9)
                 ax.legend(fontsize=8)
             fig.tight_layout()

@@ -28,13 +28,16 @@ def segment_object(rgb: np.ndarray, depth_m: np.ndarray, spec: SegmentationSpec)
             return np.zeros(value.shape, bool)
         colour = bright
     mask = cv2.morphologyEx(colour.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    # Shading lines at steps (a socket ring, a valve body) split one object into several bright
+    # pieces: join pieces a few pixels apart before choosing, then keep only object-coloured pixels.
+    joined = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9)))
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(joined, connectivity=8)
     if n <= 1:
         return np.zeros(mask.shape, bool)
     largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     if stats[largest, cv2.CC_STAT_AREA] < spec.min_pixels:
         return np.zeros(mask.shape, bool)
-    return (labels == largest) & (depth_m > 0)
+    return (labels == largest) & (mask > 0) & (depth_m > 0)
 
 
 def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
