@@ -8,8 +8,10 @@ replacing an undetermined one by the cross product of the other two where it can
 done on the model cloud, and the coarse pose maps the model's PCA frame onto the scene's.
 
 Beyond the paper: an axis undetermined in either cloud has no sign the two clouds agree on (a
-symmetric model seen from one side is determined in the scene but not in the model), so the
-estimator also tries the half turns that flip such axes, refines every candidate by
+symmetric model seen from one side is determined in the scene but not in the model), and a
+partial view can determine a sign wrongly (its extreme points are not the model's). So the
+estimator also tries the three half turns of the PCA frame (``flips="all"``; "undetermined" tries
+only those of undetermined axes, "none" the Table 1 pose alone), refines every candidate by
 coarse-to-fine ICP, and ranks them by ICP fitness. The Table 1 pose is always the first candidate.
 """
 
@@ -87,14 +89,14 @@ class PCAEstimator(Estimator):
         sign_tolerance: float = 0.02,
         icp: bool = True,
         icp_distance_fractions: tuple[float, ...] = (0.15, 0.03),
-        flip_undetermined: bool = True,
-        good_fitness: float = 0.9,
+        flips: str = "all",
     ) -> None:
-        self.good_fitness = good_fitness
+        if flips not in ("all", "undetermined", "none"):
+            raise ValueError("flips must be 'all', 'undetermined' or 'none'")
         self.sign_tolerance = sign_tolerance
         self.icp = icp
         self.icp_distance_fractions = icp_distance_fractions
-        self.flip_undetermined = flip_undetermined
+        self.flips = flips
 
     def _estimate(self, observation: Observation, model: ModelCloud) -> Estimate:
         T_base_scene, scene_signs = pca_frame(observation.points_base, self.sign_tolerance)
@@ -103,11 +105,11 @@ class PCAEstimator(Estimator):
             isinstance(a, int) or isinstance(b, int) for a, b in zip(scene_signs, model_signs, strict=True)
         ]
         coarse = [T_base_scene @ inv_T(T_obj_model)]
-        if self.flip_undetermined:
-            for axis in (i for i, u in enumerate(undetermined) if u):
-                flip = np.diag([-1.0, -1.0, -1.0, 1.0])
-                flip[axis, axis] = 1.0  # a half turn about ``axis`` flips the other two
-                coarse.append(T_base_scene @ flip @ inv_T(T_obj_model))
+        axes = {"all": [0, 1, 2], "undetermined": [i for i, u in enumerate(undetermined) if u], "none": []}
+        for axis in axes[self.flips]:
+            flip = np.diag([-1.0, -1.0, -1.0, 1.0])
+            flip[axis, axis] = 1.0  # a half turn about ``axis`` flips the other two
+            coarse.append(T_base_scene @ flip @ inv_T(T_obj_model))
         details = {
             "scene_axes_undetermined": [isinstance(s, int) for s in scene_signs],
             "model_axes_undetermined": [isinstance(s, int) for s in model_signs],
@@ -123,7 +125,6 @@ class PCAEstimator(Estimator):
             model,
             coarse_m=tuple(f * d for f in self.icp_distance_fractions),
             fine_m=0.02 * d,
-            good_fitness=self.good_fitness,  # the flips only when the Table 1 pose does not fit
         )
         details.update(
             icp_fitness=refined[0][1], icp_rmse_mm=refined[0][2] * 1000, candidates_tried=len(refined)

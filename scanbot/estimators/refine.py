@@ -1,10 +1,10 @@
 """ICP refinement of a coarse pose: the observed cloud aligned to the model, point-to-plane.
 
 The observation is the source, because every observed point has a counterpart on the model while
-most model points are unseen in a partial view. Correspondences are nearest model points whose
-normal agrees with the observed normal (within ``max_normal_angle_deg``): the PVC models are
-hollow, and without this check a scene surface starting a centimetre off locks onto the inner
-bore instead of the outer wall. Of those, the best ``inlier_ratio`` are kept (trimming), and a
+most model points are unseen in a partial view. Correspondences are found in a 6D space of
+position and scaled normal (x, NORMAL_WEIGHT_M * n), and kept only when the normals agree within
+``max_normal_angle_deg``: the PVC models are hollow, and by position alone a scene surface
+starting a centimetre off locks onto the inner bore instead of the outer wall. Of those, the best ``inlier_ratio`` are kept (trimming), and a
 Tukey weight makes the step robust to the rest. The linearized point-to-plane step is a 6x6
 solve, so one ICP costs a few milliseconds.
 """
@@ -19,13 +19,17 @@ from scanbot.geometry.se3 import inv_T, make_T, so3_exp
 
 _TREES: dict[int, tuple[ModelCloud, cKDTree]] = {}
 MAX_STEP_RAD = np.radians(10.0)
+NORMAL_WEIGHT_M = 0.02  # a normal 60 degrees off counts like 2 cm of distance
 
 
 def _tree(model: ModelCloud) -> cKDTree:
-    """KD-tree of the model points, built once per ModelCloud."""
+    """KD-tree of the model's (point, weighted normal) pairs, built once per ModelCloud."""
     entry = _TREES.get(id(model))
     if entry is None or entry[0] is not model:
-        entry = _TREES[id(model)] = (model, cKDTree(model.points))
+        entry = _TREES[id(model)] = (
+            model,
+            cKDTree(np.hstack([model.points, NORMAL_WEIGHT_M * model.normals])),
+        )
     return entry[1]
 
 
@@ -40,7 +44,9 @@ def refine_pose(
     max_points: int = 500,
     inlier_ratio: float = 0.9,
     max_normal_angle_deg: float = 60.0,
-    neighbours: int = 4,
+    neighbours: int = 1,
+    tol_m: float = 1e-5,
+    tol_rad: float = 1e-4,
 ) -> tuple[np.ndarray, float, float]:
     """Refined T_base_obj, the fitness (share of observed points with a compatible model point
     within the last correspondence distance) and the RMS point-to-plane residual of the kept
@@ -58,11 +64,17 @@ def refine_pose(
         for _ in range(iterations):
             p = points_base @ T[:3, :3].T + T[:3, 3]
             n_src = normals_base @ T[:3, :3].T
-            dist, idx = tree.query(p, k=neighbours, distance_upper_bound=distance)
-            # the nearest of the k candidates whose normal agrees
-            ok = np.isfinite(dist)
-            safe = np.where(ok, idx, 0)
-            agree = ok & ((model.normals[safe] * n_src[:, None, :]).sum(-1) > cos_max)
+            # in 6D, a kept match lies within the reach and within max_normal_angle_deg of normal
+            bound = np.hypot(distance, NORMAL_WEIGHT_M * np.sqrt(2 - 2 * cos_max))
+            d6, idx = tree.query(
+                np.hstack([p, NORMAL_WEIGHT_M * n_src]), k=neighbours, distance_upper_bound=bound
+            )
+            idx = np.where(np.isfinite(d6), idx, 0).reshape(len(p), -1)
+            found = np.isfinite(d6).reshape(len(p), -1)
+            # the nearest of the k candidates whose normal agrees and that lies within reach
+            near = found & (np.linalg.norm(model.points[idx] - p[:, None, :], axis=-1) < distance)
+            agree = near & ((model.normals[idx] * n_src[:, None, :]).sum(-1) > cos_max)
+            safe = idx
             has = agree.any(axis=1)
             if has.sum() < 6:
                 break
@@ -91,7 +103,7 @@ def refine_pose(
             T = step @ T
             fitness = len(rows) / len(points_base)
             rmse = float(np.sqrt(np.mean(r**2)))
-            if np.linalg.norm(x[3:]) < 1e-6 and np.linalg.norm(x[:3]) < 1e-5:  # 1 um, 0.0006 deg
+            if np.linalg.norm(x[3:]) < tol_m and np.linalg.norm(x[:3]) < tol_rad:
                 break
     return inv_T(T), float(fitness), rmse
 
@@ -106,13 +118,21 @@ def select_and_polish(
     fine_m: float,
     good_fitness: float | None = None,
 ) -> list[tuple[np.ndarray, float, float]]:
-    """Refine each candidate with a quick coarse-to-fine ICP on a 500-point subset, rank them by
+    """Refine each candidate with a quick coarse-to-fine ICP on a 200-point subset, rank them by
     fitness (then residual), and polish the winner with a fine ICP on up to 2000 points.
     With ``good_fitness``, stop trying candidates once one fits that well. Best first."""
     quick = []
     for T in candidates:
         quick.append(
-            refine_pose(T, points_base, normals_base, model, max_correspondence_m=coarse_m, max_points=500)
+            refine_pose(
+                T,
+                points_base,
+                normals_base,
+                model,
+                max_correspondence_m=coarse_m,
+                max_points=200,
+                iterations=15,
+            )
         )
         if good_fitness is not None and quick[-1][1] >= good_fitness:
             break

@@ -81,21 +81,15 @@ def completeness(visible_base: np.ndarray, points_base: np.ndarray, threshold_m:
 def aligned_surface_distance_m(
     mesh_obj: trimesh.Trimesh, T_base_obj: np.ndarray, points_base: np.ndarray, *, iterations: int = 30
 ) -> np.ndarray:
-    """Surface distance after the best rigid fit of the points to the mesh (point-to-plane ICP
-    from the true pose): the shape error alone, without the reconstruction's global offset."""
+    """Surface distance after the best rigid fit of the points to the mesh (trimmed
+    point-to-plane ICP from the true pose): the shape error alone, without the reconstruction's
+    global offset."""
+    from scanbot.perception.icp import trimmed_icp
+
     if len(points_base) < 6:
         return surface_distance_m(mesh_obj, T_base_obj, points_base)
     samples, face = trimesh.sample.sample_surface_even(mesh_obj, 20000, seed=0)
-    target = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(transform_points(T_base_obj, samples)))
+    target = transform_points(T_base_obj, np.asarray(samples))
     normals = mesh_obj.face_normals[face] @ T_base_obj[:3, :3].T
-    target.normals = o3d.utility.Vector3dVector(normals)
-    source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_base))
-    fit = o3d.pipelines.registration.registration_icp(
-        source,
-        target,
-        0.005,
-        np.eye(4),
-        o3d.pipelines.registration.TransformationEstimationPointToPlane(),
-        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=iterations),
-    )
-    return surface_distance_m(mesh_obj, T_base_obj, transform_points(fit.transformation, points_base))
+    fit = trimmed_icp(points_base, target, normals, inlier_ratio=0.95, max_iterations=iterations)
+    return surface_distance_m(mesh_obj, T_base_obj, transform_points(fit.T_target_source, points_base))

@@ -1,17 +1,18 @@
 """Trimmed ICP (point-to-plane): each iteration keeps the best ``inlier_ratio`` of the
 nearest-neighbour correspondences instead of a fixed distance threshold (the paper's choice,
-robust to partial overlap and false matches). Open3D estimates each step's transform; the
-trimming is added here because Open3D's ICP only offers a distance threshold."""
+robust to partial overlap and false matches). Open3D's ICP only offers a distance threshold, so
+the loop is written here; each step is the linearized point-to-plane least squares solved as a
+6x6 system (Open3D's own estimator reduces in parallel and is not bit-reproducible, and the
+same scenario and seed must give identical results)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-import open3d as o3d
 from scipy.spatial import cKDTree
 
-from scanbot.geometry.se3 import rotation_angle
+from scanbot.geometry.se3 import make_T, rotation_angle, so3_exp
 
 
 @dataclass
@@ -21,13 +22,6 @@ class IcpResult:
     initial_rmse_m: float  # the same at the initial pose
     iterations: int
     converged: bool
-
-
-def _cloud(points: np.ndarray, normals: np.ndarray | None = None) -> o3d.geometry.PointCloud:
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
-    if normals is not None:
-        pcd.normals = o3d.utility.Vector3dVector(np.asarray(normals, dtype=np.float64))
-    return pcd
 
 
 def trimmed_icp(
@@ -46,11 +40,8 @@ def trimmed_icp(
     if len(source) < 6 or len(target) < 6:
         raise ValueError("trimmed ICP needs at least 6 source and 6 target points")
     tree = target_tree or cKDTree(target)
-    target_pcd = _cloud(target, target_normals)
-    estimator = o3d.pipelines.registration.TransformationEstimationPointToPlane()
     T = np.eye(4) if init is None else np.asarray(init, dtype=float).copy()
     src = source @ T[:3, :3].T + T[:3, 3]
-    source_pcd = _cloud(src)
     keep = max(6, int(round(inlier_ratio * len(source))))
     rmse = initial = np.inf
     for iteration in range(1, max_iterations + 1):
@@ -59,10 +50,12 @@ def trimmed_icp(
         rmse = float(np.sqrt(np.mean(dist[best] ** 2)))
         if iteration == 1:
             initial = rmse
-        corres = o3d.utility.Vector2iVector(np.column_stack([best, idx[best]]).astype(np.int32))
-        step = estimator.compute_transformation(source_pcd, target_pcd, corres)
-        source_pcd.transform(step)
-        src = np.asarray(source_pcd.points)
+        p, q, n = src[best], target[idx[best]], target_normals[idx[best]]
+        A = np.hstack([np.cross(p, n), n])
+        b = -((p - q) * n).sum(axis=1)
+        x = np.linalg.solve(A.T @ A + 1e-12 * np.eye(6), A.T @ b)
+        step = make_T(so3_exp(x[:3]), x[3:])
+        src = src @ step[:3, :3].T + step[:3, 3]
         T = step @ T
         if np.linalg.norm(step[:3, 3]) < tol_m and rotation_angle(step[:3, :3]) < tol_rad:
             return IcpResult(T, rmse, initial, iteration, True)
