@@ -22,6 +22,7 @@ import hashlib
 import json
 import os
 import shutil
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -163,16 +164,22 @@ def build_library(
     )
 
 
+@contextmanager
+def _working_directory(folder: Path):
+    cwd = os.getcwd()
+    os.chdir(folder)
+    try:
+        yield
+    finally:
+        os.chdir(cwd)
+
+
 def _save(lib: TemplateLibrary, folder: Path, digest: str) -> None:
     tmp = folder.with_name(f".{folder.name}.tmp-{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    cwd = os.getcwd()
-    try:
-        os.chdir(tmp)  # writeClasses writes relative to the working directory
+    with _working_directory(tmp):  # linemod reads and writes class files relative to it
         lib.detector.writeClasses("templates_%s.yml.gz")
-    finally:
-        os.chdir(cwd)
     packed = [np.packbits(m.ravel()) for m in lib.masks]
     np.savez_compressed(
         tmp / "meta.npz",
@@ -213,12 +220,8 @@ def _load(folder: Path, digest: str) -> TemplateLibrary | None:
                 build_s=float(z["build_s"]),
                 from_cache=True,
             )
-        cwd = os.getcwd()
-        try:
-            os.chdir(folder)
+        with _working_directory(folder):
             lib.detector.readClasses([CLASS_ID], "templates_%s.yml.gz")
-        finally:
-            os.chdir(cwd)
         if lib.detector.numTemplates() != len(lib):
             return None
         return lib

@@ -275,6 +275,7 @@ def summarize(results: list[dict]) -> list[dict]:
     from scanbot.evaluation.metrics import deviation_from_median
 
     groups: dict[tuple, list] = {}
+    symmetries: dict[str, list] = {}
     failures: dict[str, int] = {}
     for r in results:
         if r["failed"]:
@@ -299,7 +300,7 @@ def summarize(results: list[dict]) -> list[dict]:
             "failed_trials": failures.get(label, 0),
         }
         if ok:
-            dev = deviation_from_median([np.asarray(e["T_base_obj"]) for e in ok])
+            dev = deviation_from_median([np.asarray(e["T_base_obj"]) for e in ok], symmetries.get(label))
             rot = np.array([e["rot_err_deg"] for e in ok])
             tr = np.array([e["trans_err_mm"] for e in ok])
             row.update(

@@ -78,21 +78,36 @@ def pose_errors(T_est: np.ndarray, T_gt: np.ndarray, info: ModelInfo, model_poin
     )
 
 
-def median_pose(poses: list[np.ndarray]) -> np.ndarray:
-    """The results' median: component-wise median translation; as rotation, the medoid (the
-    result minimising the summed eq. (3) distance to all others), which stays on SO(3)."""
+def _symmetric_rotation_distance(Ra: np.ndarray, Rb: np.ndarray, symmetries: list[np.ndarray]) -> float:
+    return min(rotation_distance(Ra, Rb @ S[:3, :3]) for S in symmetries)
+
+
+def align_to_symmetric(T_ref: np.ndarray, T: np.ndarray, symmetries: list[np.ndarray]) -> np.ndarray:
+    """T @ S for the symmetry S that brings T's rotation nearest T_ref's."""
+    return min((T @ S for S in symmetries), key=lambda C: rotation_distance(T_ref[:3, :3], C[:3, :3]))
+
+
+def median_pose(poses: list[np.ndarray], symmetries: list[np.ndarray] | None = None) -> np.ndarray:
+    """The results' median: as rotation, the medoid (the result minimising the summed eq. (3)
+    distance to all others, modulo the symmetries), which stays on SO(3); component-wise median
+    translation of the results turned to their equivalent nearest the medoid."""
     if not poses:
         raise ValueError("median_pose needs at least one pose")
-    R = np.array([T[:3, :3] for T in poses])
-    t = np.median(np.array([T[:3, 3] for T in poses]), axis=0)
-    dist = np.array([[rotation_distance(a, b) for b in R] for a in R])
-    return make_T(R[int(np.argmin(dist.sum(axis=1)))], t)
+    sym = symmetries or [np.eye(4)]
+    R = [T[:3, :3] for T in poses]
+    dist = np.array([[_symmetric_rotation_distance(a, b, sym) for b in R] for a in R])
+    medoid = poses[int(np.argmin(dist.sum(axis=1)))]
+    aligned = [align_to_symmetric(medoid, T, sym) for T in poses]
+    return make_T(medoid[:3, :3], np.median(np.array([T[:3, 3] for T in aligned]), axis=0))
 
 
-def deviation_from_median(poses: list[np.ndarray]) -> dict:
+def deviation_from_median(poses: list[np.ndarray], symmetries: list[np.ndarray] | None = None) -> dict:
     """The paper's metric (its Table 2): each result's deviation from the results' median,
-    position by eq. (1) in metres, rotation by eq. (3) (radians; the paper's 'arbitrary unit')."""
-    med = median_pose(poses)
+    position by eq. (1) in metres, rotation by eq. (3) (radians; the paper's 'arbitrary unit').
+    With the model's symmetries, equivalent poses of a symmetric object count as the same."""
+    sym = symmetries or [np.eye(4)]
+    med = median_pose(poses, sym)
+    poses = [align_to_symmetric(med, T, sym) for T in poses]
     d_t = np.array([translation_distance(T[:3, 3], med[:3, 3]) for T in poses])
     d_r = np.array([rotation_distance(T[:3, :3], med[:3, :3]) for T in poses])
     return {

@@ -26,6 +26,15 @@ def _atomic_write(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
+def _save_figure(fig, path: Path) -> Path:
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    _atomic_write(path, buf.getvalue())
+    return path
+
+
 def write_csv(rows: list[dict], path: Path) -> None:
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, extrasaction="ignore")
@@ -104,14 +113,8 @@ def plot_histograms(rows: list[dict], out_dir: Path) -> list[Path]:
                         ax.hist(values, bins=20 if spread > 1e-12 else 1, alpha=0.6, color=color, label=mode)
                 ax.set_title(f"{e.upper()}: deviation from median, {title}", fontsize=9)
                 ax.legend(fontsize=8)
-            fig.tight_layout()
             safe = "".join(c if c.isalnum() or c in "-_.=@" else "_" for c in v)
-            path = out_dir / f"hist_{safe}_{e}.png"
-            buf = io.BytesIO()
-            fig.savefig(buf, format="png", dpi=110)
-            plt.close(fig)
-            _atomic_write(path, buf.getvalue())
-            paths.append(path)
+            paths.append(_save_figure(fig, out_dir / f"hist_{safe}_{e}.png"))
     return paths
 
 
@@ -140,13 +143,7 @@ def plot_sweep(rows: list[dict], key: str, out_dir: Path) -> list[Path]:
             ax.set_xlabel(key)
             ax.set_yscale("log")
             ax.legend(fontsize=7)
-        fig.tight_layout()
-        path = out_dir / f"sweep_{scenario}_{key}.png"
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110)
-        plt.close(fig)
-        _atomic_write(path, buf.getvalue())
-        paths.append(path)
+        paths.append(_save_figure(fig, out_dir / f"sweep_{scenario}_{key}.png"))
     return paths
 
 

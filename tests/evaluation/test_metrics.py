@@ -84,3 +84,13 @@ def test_deviation_from_the_median_by_hand():
     assert med == pytest.approx(1.0) or med == pytest.approx(2.0)
     expected = np.mean([abs(a - med) for a in (0.0, 1.0, 2.0, 10.0)])
     assert d["rotation"] == pytest.approx(np.radians(expected))  # eq. (3) is the angle in radians
+
+
+def test_deviation_counts_symmetric_equivalents_as_the_same_pose():
+    half_turn = make_T(rpy_to_R(np.array([0.0, np.pi, 0.0])), np.zeros(3))
+    T = make_T(rpy_to_R(np.array([0.1, 0.2, 0.3])), np.array([0.5, 0.0, 0.02]))
+    poses = [T, T @ half_turn, T, T @ half_turn]
+    assert deviation_from_median(poses)["rotation"] == pytest.approx(
+        np.pi / 2
+    )  # two camps, half a turn apart
+    assert deviation_from_median(poses, [np.eye(4), half_turn])["rotation"] == pytest.approx(0.0, abs=1e-9)
