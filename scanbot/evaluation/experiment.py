@@ -127,6 +127,7 @@ def run_trial(task: dict) -> dict:
             "failed": False,
             "wall_s": time.perf_counter() - t0,
             "estimators": estimators,
+            "model": payload["object"],
             "reconstruction": payload["reconstruction"],
             "T_base_obj_gt": stage.scan.meta["objects"][0]["T_base_obj_gt"],
         }
@@ -272,7 +273,8 @@ def run_tasks(
 def summarize(results: list[dict]) -> list[dict]:
     """One row per (variant, estimator, mode): the paper's deviation from the median and the
     ground-truth statistics."""
-    from scanbot.evaluation.metrics import deviation_from_median
+    from scanbot.evaluation.metrics import deviation_from_median, symmetry_transforms
+    from scanbot.models import get_model
 
     groups: dict[tuple, list] = {}
     symmetries: dict[str, list] = {}
@@ -281,6 +283,8 @@ def summarize(results: list[dict]) -> list[dict]:
         if r["failed"]:
             failures[r["label"]] = failures.get(r["label"], 0) + 1
             continue
+        if r["label"] not in symmetries:  # equivalent poses of a symmetric object are one result
+            symmetries[r["label"]] = symmetry_transforms(get_model(r["model"])) if r.get("model") else None
         for name, modes in r["estimators"].items():
             for mode, e in modes.items():
                 groups.setdefault((r["label"], r["scenario_name"], r["sweep_value"], name, mode), []).append(

@@ -158,3 +158,34 @@ def test_deviation_statistics_of_identical_trials_are_zero():
     (row,) = experiment.summarize(results)
     assert row["deviation_position_m"] == 0.0 and row["deviation_rotation"] == 0.0
     assert row["rot_err_deg_median"] == 1.0 and row["success_rate"] == 1.0
+
+
+def test_summary_deviation_is_symmetry_aware():
+    # the tee's 180-degree symmetry about its branch axis: two equivalent estimates
+    from scanbot.evaluation.metrics import symmetry_transforms
+    from scanbot.models import get_model
+
+    S = symmetry_transforms(get_model("pvc_tee"))[1]
+    T = np.eye(4)
+    entry = {
+        "rot_err_deg": 0.1,
+        "trans_err_mm": 0.1,
+        "add_s_mm": 0.1,
+        "mssd_mm": 0.1,
+        "success": True,
+        "time_s": 0.1,
+        "no_estimate_reason": None,
+    }
+    results = [
+        {
+            "failed": False,
+            "label": "tee",
+            "scenario_name": "tee",
+            "sweep_value": None,
+            "model": "pvc_tee",
+            "estimators": {"ppf": {"multi": {**entry, "T_base_obj": P.tolist()}}},
+        }
+        for P in (T, T @ S, T)
+    ]
+    (row,) = experiment.summarize(results)
+    assert row["deviation_rotation"] == pytest.approx(0.0, abs=1e-9)
