@@ -9,6 +9,7 @@ import os
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -106,11 +107,13 @@ def plot_histograms(rows: list[dict], out_dir: Path) -> list[Path]:
                 (axes[0], "_position_deviations", "position (m, eq. 1)"),
                 (axes[1], "_rotation_deviations", "rotation (eq. 3)"),
             ):
+                values = {m: sel[m][key] for m in ("single", "multi") if m in sel}
+                everything = [x for v in values.values() for x in v]
+                lo, hi = min(everything), max(everything)
+                edges = np.linspace(lo, hi if hi > lo else lo + 1e-6, 21)  # shared bins: comparable bars
                 for mode, color in (("single", "tab:orange"), ("multi", "tab:blue")):
-                    if mode in sel:
-                        values = sel[mode][key]
-                        spread = max(values) - min(values) if values else 0.0
-                        ax.hist(values, bins=20 if spread > 1e-12 else 1, alpha=0.6, color=color, label=mode)
+                    if mode in values:
+                        ax.hist(values[mode], bins=edges, alpha=0.6, color=color, label=mode)
                 ax.set_title(f"{e.upper()}: deviation from median, {title}", fontsize=9)
                 ax.legend(fontsize=8)
             safe = "".join(c if c.isalnum() or c in "-_.=@" else "_" for c in v)

@@ -1,12 +1,12 @@
-"""Means on SE(3) for fusing pose estimates (paper §2.2, eq. 2 and 6-11), and symmetry-aware
-distances. Rotations are averaged on SO(3); translations in R^3.
+"""Means on SE(3) for fusing pose estimates (paper §2.2, eq. 2 and 6-11). Rotations are averaged
+on SO(3); translations in R^3. (Symmetry-aware alignment: scanbot.evaluation.metrics.)
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from scanbot.geometry.se3 import make_T, rotation_distance, so3_exp, so3_log
+from scanbot.geometry.se3 import make_T, so3_exp, so3_log
 
 
 def _weights(n: int, weights: np.ndarray | None) -> np.ndarray:
@@ -58,18 +58,6 @@ def chordal_mean(rotations: np.ndarray, weights: np.ndarray | None = None) -> np
     if np.linalg.det(Rt) > 0:
         return V @ U.T
     return V @ np.diag([1.0, 1.0, -1.0]) @ U.T
-
-
-def closest_symmetric(T_ref: np.ndarray, T: np.ndarray, symmetries: list[np.ndarray]) -> np.ndarray:
-    """Among T @ S for the object's symmetries S (T_obj_obj', identity included), the pose
-    nearest to T_ref in rotation: distances and means on symmetric objects go modulo S."""
-    best, best_d = T, np.inf
-    for S in symmetries:
-        cand = T @ S
-        d = rotation_distance(T_ref[:3, :3], cand[:3, :3])
-        if d < best_d:
-            best, best_d = cand, d
-    return best
 
 
 def pose_mean(
