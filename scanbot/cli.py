@@ -49,6 +49,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--estimators", default=None, help="comma-separated, e.g. pca,ppf (default: the scenario's)"
     )
+    run.add_argument(
+        "--fusion", default=None, help="comma-separated: ransac,mpape,particle,hmm,mhmm (default: all)"
+    )
     run.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd")
     run.add_argument("--seed", type=int, default=None)
     run.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -64,6 +67,7 @@ def _parser() -> argparse.ArgumentParser:
         "--sweep", default=None, metavar="KEY=V1,V2,...", help="e.g. encoders.latency_s=0,0.01,0.02"
     )
     cmp.add_argument("--estimators", default=None, help="comma-separated (default: the scenario's)")
+    cmp.add_argument("--fusion", default=None, help="comma-separated fusion strategies (default: all)")
     cmp.add_argument("--quiet", action="store_true")
     return parser
 
@@ -148,13 +152,15 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from scanbot.config import load_scenario
     from scanbot.estimators import parse_estimator_list
+    from scanbot.fusion import parse_fusion_list
     from scanbot.pipeline import results_table, run_main
 
     _check_rrd(args.rerun)
     names = parse_estimator_list(args.estimators) if args.estimators is not None else None
+    fusion = parse_fusion_list(args.fusion) if args.fusion is not None else None
     scenario = load_scenario(args.scenario, seed=args.seed)
     payload, notes = run_main(
-        scenario, args.out, estimators=names, rerun_path=args.rerun, progress=not args.quiet
+        scenario, args.out, estimators=names, rerun_path=args.rerun, progress=not args.quiet, fusion=fusion
     )
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
@@ -171,9 +177,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     from scanbot.config import load_scenario
     from scanbot.estimators import parse_estimator_list
+    from scanbot.fusion import parse_fusion_list
     from scanbot.pipeline import run_compare
 
     names = parse_estimator_list(args.estimators) if args.estimators is not None else None
+    fusion = parse_fusion_list(args.fusion) if args.fusion is not None else None
     scenarios = [load_scenario(p) for p in args.scenarios]
     _, table = run_compare(
         scenarios,
@@ -184,6 +192,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         sweep=args.sweep,
         estimators=names,
         progress=not args.quiet,
+        fusion=fusion,
     )
     print(table)
     print(f"-> {args.out / 'summary.csv'}, {args.out / 'table.md'}")

@@ -237,6 +237,7 @@ class EstimationSpec:
     estimators: tuple[str, ...] = ("pca", "ppf", "line2d")
     single_keyframe: int | None = None
     line2d: Line2DSpec = Line2DSpec()
+    fusion: tuple[str, ...] = ("ransac", "mpape", "particle", "hmm", "mhmm")
 
 
 @dataclass(frozen=True)

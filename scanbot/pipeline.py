@@ -42,6 +42,7 @@ from scanbot.evaluation.surface import (
     surface_distance_m,
     visible_surface_samples,
 )
+from scanbot.fusion import STRATEGIES, ViewEstimates
 from scanbot.fusion.ransac import ransac_se3
 from scanbot.kinematics import ur5
 from scanbot.models import get_model, load_mesh
@@ -497,16 +498,17 @@ def run_main(
     estimators: list[str] | None = None,
     rerun_path: Path | None = None,
     progress: bool = True,
+    fusion: list[str] | None = None,
 ) -> tuple[dict, list[str]]:
-    """scan -> calibration (cached) -> reconstruction -> each estimator, single and multi view;
-    writes ``out_dir/results.json``."""
+    """scan -> calibration (cached) -> reconstruction -> each estimator, single and multi view,
+    and each fusion strategy; writes ``out_dir/results.json``."""
     names = list(estimators or scenario.estimation.estimators)
     parse_estimator_list(",".join(names))  # unknown names fail before any work
     out_dir = Path(out_dir)
     _check_reconstruct_dir(out_dir, False, extra={"results.json"})
     with optional_recording(rerun_path, f"run-{scenario.name}-{scenario.seed}") as rlog:
         stage = reconstruction_stage(scenario, out_dir, rlog=rlog, progress=progress)
-        payload = estimate_all(stage, scenario, names, rlog=rlog, progress=progress)
+        payload = estimate_all(stage, scenario, names, rlog=rlog, progress=progress, fusion=fusion)
         write_json_atomic(out_dir / "results.json", payload)
     return payload, stage.notes
 
@@ -518,9 +520,11 @@ def estimate_all(
     *,
     rlog: RerunLog | None = None,
     progress: bool = False,
+    fusion: list[str] | None = None,
 ) -> dict:
-    """Every named estimator in single and multi mode on a reconstructed scan: the
-    results.json payload (nothing is written)."""
+    """Every named estimator in single and multi mode on a reconstructed scan, and each fusion
+    strategy over its per-view estimates: the results.json payload (nothing is written)."""
+    fusion = list(scenario.estimation.fusion if fusion is None else fusion)
     target = stage.scan.meta["objects"][stage.scan.meta["target_instance_id"] - 1]
     info = get_model(target["model"])
     model = model_cloud(info)
@@ -529,12 +533,14 @@ def estimate_all(
     results = {}
     for name in names:
         if name == "line2d":
-            single_entry, multi_entry = run_line2d(stage, scenario, info, model, rlog, progress)
+            single_entry, multi_entry, views = run_line2d(stage, scenario, info, model, rlog, progress)
             results[name] = {"single": single_entry, "multi": multi_entry}
             if rlog:
                 for mode, entry in results[name].items():
                     if entry["T_base_obj"] is not None:
                         rlog.log_estimate(name, mode, load_mesh(info), np.asarray(entry["T_base_obj"]))
+            if fusion:
+                results[name]["fusion"] = fuse_views(views, fusion, scenario, info, model, T_gt, line2d=True)
             continue
         estimator = get_estimator(name)
         results[name] = {}
@@ -548,6 +554,9 @@ def estimate_all(
             results[name][mode] = _entry(est, obs[mode], T_gt, model)
             if rlog and est.best is not None:
                 rlog.log_estimate(name, mode, load_mesh(info), est.best)
+        if fusion:
+            views = keyframe_views(stage, scenario, estimator, model)
+            results[name]["fusion"] = fuse_views(views, fusion, scenario, info, model, T_gt, line2d=False)
     payload = {
         "format": RESULTS_FORMAT,
         "scenario": scenario.name,
@@ -569,7 +578,9 @@ def results_table(payload: dict) -> str:
     head = f"{'estimator':<10}{'mode':<8}{'rot err deg':>12}{'trans err mm':>14}{'ADD-S mm':>10}{'success':>9}{'time ms':>9}"
     rows = [head, "-" * len(head)]
     for name, modes in payload["estimators"].items():
-        for mode, r in modes.items():
+        flat = {k: v for k, v in modes.items() if k != "fusion"}
+        flat.update({f"+{k}": v for k, v in modes.get("fusion", {}).items()})
+        for mode, r in flat.items():
             if r["T_base_obj"] is None:
                 rows.append(f"{name:<10}{mode:<8}  no estimate: {r['no_estimate_reason']}")
                 continue
@@ -599,6 +610,7 @@ def run_line2d(
     n = len(scan.frames)
     middle = n // 2
     poses, scores, owners, match_times = [], [], [], []
+    views: list[ViewEstimates] = []
     single = None
     for i in tqdm(range(n), desc="line2d", unit="frame", disable=not progress):
         frame = scan.load_frame(i)
@@ -611,6 +623,7 @@ def run_line2d(
             poses.append(T)
             scores.append(score)
             owners.append(i)
+        views.append(ViewEstimates(i, frame.time_s, T_base_cam, [(T, s / 100.0) for T, s in est.candidates]))
         if i == middle:
             single = est
         if rlog:
@@ -646,7 +659,75 @@ def run_line2d(
     if rlog:
         inlier_set = set(fused.inliers)
         rlog.log_line2d_estimates(poses, [k in inlier_set for k in range(len(poses))])
-    return single_entry, multi_entry
+    return single_entry, multi_entry, views
+
+
+def keyframe_views(
+    stage: ReconstructionStage, scenario: Scenario, estimator, model: ModelCloud
+) -> list[ViewEstimates]:
+    """A 3D estimator's per-view estimates: its top candidates on every keyframe's own cloud."""
+    views = []
+    kin = ur5()
+    for index in stage.scan.meta["keyframes"]:
+        frame = stage.frames.get(index) or stage.scan.load_frame(index)
+        view = frame_view(
+            frame,
+            intr=stage.scan.intrinsics,
+            T_tool_cam=stage.T_tool_cam,
+            spec=scenario.reconstruction,
+            segmentation=scenario.segmentation,
+            kin=kin,
+        )
+        candidates = []
+        if view is not None:
+            cloud = view[3]
+            est = estimator.estimate(
+                Observation(np.asarray(cloud.points), np.asarray(cloud.normals), "single", [index]), model
+            )
+            candidates = [(T, float(np.clip(s, 0.0, 1.0))) for T, s in est.candidates[:3]]
+        T_base_cam = kin.fk(frame.joints_rad) @ stage.T_tool_cam
+        views.append(ViewEstimates(index, frame.time_s, T_base_cam, candidates))
+    return views
+
+
+def fuse_views(
+    views: list[ViewEstimates],
+    names: list[str],
+    scenario: Scenario,
+    info,
+    model: ModelCloud,
+    T_gt: np.ndarray,
+    *,
+    line2d: bool,
+) -> dict:
+    """Each fusion strategy on the same per-view estimates: entries with the single/multi keys."""
+    spec = scenario.estimation.line2d
+    out = {}
+    for name in names:
+        cls = STRATEGIES[name]
+        if name == "ransac":
+            strategy = cls(
+                translation_threshold_m=spec.ransac_translation_threshold_m,
+                rotation_threshold_deg=spec.ransac_rotation_threshold_deg,
+                min_inliers=spec.ransac_min_inliers if line2d else 3,
+            )
+        elif name == "particle":
+            strategy = cls(seed=scenario.seed)
+        else:
+            strategy = cls()
+        t0 = time.perf_counter()
+        fused = strategy.fuse(views, symmetries=symmetry_transforms(info), diameter_m=info.diameter_m)
+        est = Estimate(
+            [] if fused.T_base_obj is None else [(fused.T_base_obj, fused.confidence)],
+            time.perf_counter() - t0,
+            fused.no_estimate_reason,
+            details=fused.details,
+        )
+        entry = _entry(est, None, T_gt, model)
+        entry["views"] = len(views)
+        entry["views_with_estimates"] = sum(1 for v in views if v.candidates)
+        out[name] = entry
+    return out
 
 
 def _icp_on_frame(
@@ -691,6 +772,7 @@ def run_compare(
     sweep: str | None = None,
     estimators: list[str] | None = None,
     progress: bool = True,
+    fusion: list[str] | None = None,
 ) -> tuple[list[dict], str]:
     """Repeated trials per scenario (and sweep value); writes trials/, summary.csv, table.md and
     the figures into ``out_dir``. Returns the summary rows and the markdown table."""
@@ -705,7 +787,7 @@ def run_compare(
     names = list(estimators or scenarios[0].estimation.estimators)
     parse_estimator_list(",".join(names))
     parsed = experiment.parse_sweep(sweep, scenarios[0]) if sweep else None
-    tasks, config = experiment.plan_tasks(scenarios, trials, parsed, names)
+    tasks, config = experiment.plan_tasks(scenarios, trials, parsed, names, fusion)
     out_dir = Path(out_dir)
     experiment.prepare_output(out_dir, config)
     handeyes: dict[str, dict] = {}

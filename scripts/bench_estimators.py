@@ -53,7 +53,7 @@ def main() -> None:
             T_gt = np.asarray(target["T_base_obj_gt"])
             obs, _ = observations(stage, scenario)
             if "line2d" in names:
-                entries = run_line2d(stage, scenario, info, model, None, False)
+                entries = run_line2d(stage, scenario, info, model, None, False)[:2]
                 for mode, entry in zip(("single", "multi"), entries, strict=True):
                     key = (base.name, "line2d", mode)
                     if entry["T_base_obj"] is None:

@@ -117,11 +117,20 @@ def run_trial(task: dict) -> dict:
         frames = list(scanner.frames())
         scan = MemoryScan.capture(scan_header(scenario, scanner), frames, scanner.world.intrinsics)
         stage = reconstruct_scan(scenario, scan, task["handeye"], handeye_source="experiment")
-        payload = estimate_all(stage, scenario, list(task["estimators"]))
-        estimators = {
-            name: {mode: {k: entry.get(k) for k in ENTRY_KEYS} for mode, entry in modes.items()}
-            for name, modes in payload["estimators"].items()
-        }
+        payload = estimate_all(stage, scenario, list(task["estimators"]), fusion=task.get("fusion"))
+        estimators = {}
+        for name, modes in payload["estimators"].items():
+            flat = {}
+            for mode, entry in modes.items():
+                if mode == "fusion":  # one row per strategy, beside single and multi
+                    for strategy, e in entry.items():
+                        flat[f"fusion:{strategy}"] = {
+                            **{k: e.get(k) for k in ENTRY_KEYS},
+                            "converged_after_frames": (e.get("details") or {}).get("converged_after_frames"),
+                        }
+                else:
+                    flat[mode] = {k: entry.get(k) for k in ENTRY_KEYS}
+            estimators[name] = flat
         return {
             **_task_id(task),
             "failed": False,
@@ -154,7 +163,11 @@ def _fingerprint(config: dict) -> str:
 
 
 def plan_tasks(
-    scenarios: list[Scenario], trials: int, sweep: Sweep | None, estimators: list[str]
+    scenarios: list[Scenario],
+    trials: int,
+    sweep: Sweep | None,
+    estimators: list[str],
+    fusion: list[str] | None = None,
 ) -> tuple[list[dict], dict]:
     """The trials to run and the experiment's configuration (its fingerprint guards resumes)."""
     variants = []
@@ -179,12 +192,14 @@ def plan_tasks(
                     "trial": k,
                     "seed": seed,
                     "estimators": list(estimators),
+                    "fusion": None if fusion is None else list(fusion),
                 }
             )
     config = {
         "format": EXPERIMENT_FORMAT,
         "trials": trials,
         "estimators": list(estimators),
+        "fusion": None if fusion is None else list(fusion),
         "sweep": None if sweep is None else {"key": sweep.key, "values": list(sweep.values)},
         "scenarios": [s.to_dict() for s in scenarios],
     }
@@ -317,8 +332,14 @@ def summarize(results: list[dict]) -> list[dict]:
                 add_s_mm_median=float(np.median([e["add_s_mm"] for e in ok])),
                 success_rate=float(np.mean([bool(e["success"]) for e in entries])),
                 time_s_median=float(np.median([e["time_s"] for e in ok])),
+                converged_after_frames_median=_median_or_none([e.get("converged_after_frames") for e in ok]),
                 _position_deviations=dev["position_deviations_m"],
                 _rotation_deviations=dev["rotation_deviations"],
             )
         rows.append(row)
     return rows
+
+
+def _median_or_none(values: list) -> float | None:
+    got = [v for v in values if v is not None]
+    return float(np.median(got)) if got else None

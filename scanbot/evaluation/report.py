@@ -18,6 +18,7 @@ CSV_COLUMNS = (
     "variant", "scenario", "sweep_value", "estimator", "mode", "trials", "estimates", "failed_trials",
     "deviation_position_m", "deviation_rotation", "rot_err_deg_median", "rot_err_deg_p95",
     "trans_err_mm_median", "trans_err_mm_p95", "add_s_mm_median", "success_rate", "time_s_median",
+    "converged_after_frames_median",
 )  # fmt: skip
 
 
@@ -86,6 +87,22 @@ def table_markdown(rows: list[dict]) -> str:
             ("time_s_median", "run time median (s)", ".3f"),
         ):
             out.append(f"| {label} | " + " | ".join(_cell(rows, v, e, key, fmt) for e in estimators) + " |")
+        fused = [
+            r
+            for r in rows
+            if r["variant"] == v and r["mode"].startswith("fusion:") and "rot_err_deg_median" in r
+        ]
+        if fused:
+            out.append("\nFusion strategies over the per-view estimates (ground truth):\n")
+            out.append(
+                "| estimator + strategy | rotation median (deg) | translation median (mm) | success rate | time median (s) |"
+            )
+            out.append("|---|---|---|---|---|")
+            for r in fused:
+                out.append(
+                    f"| {r['estimator'].upper()} + {r['mode'].split(':', 1)[1]} | {r['rot_err_deg_median']:.2f} | "
+                    f"{r['trans_err_mm_median']:.2f} | {r['success_rate']:.2f} | {r['time_s_median']:.3f} |"
+                )
         out.append("")
     return "\n".join(out)
 

@@ -9,31 +9,11 @@ weighted translation mean (eq. 2); inliers are then re-selected around that mean
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
+from scanbot.fusion.base import FusionResult, FusionStrategy, ViewEstimates, check_poses, register
 from scanbot.fusion.means import pose_mean
 from scanbot.geometry.se3 import make_T
-
-
-@dataclass
-class FusionResult:
-    T_base_obj: np.ndarray | None
-    inliers: list[int] = field(default_factory=list)
-    confidence: float = 0.0  # share of the estimates in the consensus
-    no_estimate_reason: str | None = None
-
-
-def check_poses(poses: list[np.ndarray]) -> None:
-    """Reject NaN or non-rigid input poses with a clear message."""
-    for i, T in enumerate(poses):
-        T = np.asarray(T)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-            raise ValueError(f"estimate {i} is not a finite 4x4 transform")
-        R = T[:3, :3]
-        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
-            raise ValueError(f"estimate {i} has a rotation part that is not orthonormal with det +1")
 
 
 def ransac_se3(
@@ -84,13 +64,49 @@ def ransac_se3(
     if len(idx) < min_inliers:
         return FusionResult(
             None,
-            idx,
-            len(idx) / n,
-            f"no consensus: at most {len(idx)} agreeing estimates, need {min_inliers}",
+            confidence=len(idx) / n,
+            inliers=idx,
+            no_estimate_reason=f"no consensus: at most {len(idx)} agreeing estimates, need {min_inliers}",
         )
     mean = pose_mean(aligned, w[idx])
     idx2, aligned2 = inliers_of(mean[:3, :3], mean[:3, 3])  # re-select around the regressed pose
     if len(idx2) >= len(idx):
         idx, aligned = idx2, aligned2
         mean = pose_mean(aligned, w[idx])
-    return FusionResult(mean, idx, len(idx) / n)
+    return FusionResult(mean, confidence=len(idx) / n, inliers=idx)
+
+
+@register
+class RansacFusion(FusionStrategy):
+    """The paper's fusion (§2.2) behind the strategy interface."""
+
+    name = "ransac"
+
+    def __init__(
+        self,
+        *,
+        translation_threshold_m: float = 0.01,
+        rotation_threshold_deg: float = 15.0,
+        min_inliers: int = 5,
+    ):
+        self.translation_threshold_m = translation_threshold_m
+        self.rotation_threshold_rad = np.radians(rotation_threshold_deg)
+        self.min_inliers = min_inliers
+
+    def _fuse(
+        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float
+    ) -> FusionResult:
+        poses = [T for v in views for T, _ in v.candidates]
+        scores = [s for v in views for _, s in v.candidates]
+        result = ransac_se3(
+            poses,
+            scores,
+            translation_threshold_m=self.translation_threshold_m,
+            rotation_threshold_rad=self.rotation_threshold_rad,
+            min_inliers=min(self.min_inliers, len(views)),
+            symmetries=symmetries,
+        )
+        owners = [v.index for v in views for _ in v.candidates]
+        result.details["frames"] = sorted({owners[i] for i in result.inliers})
+        result.details["ransac_inliers"] = len(result.inliers)
+        return result

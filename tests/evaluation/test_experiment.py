@@ -32,11 +32,18 @@ def trial_files(out):
 def test_tiny_experiment_end_to_end_and_resume(tmp_path, scenario):
     out = tmp_path / "exp"
     rows, table = run_compare([scenario], out, trials=2, workers=1, progress=False)
-    assert {(r["estimator"], r["mode"]) for r in rows} == {
-        (e, m) for e in ("pca", "ppf") for m in ("single", "multi")
-    }
+    modes = (
+        "single",
+        "multi",
+        "fusion:ransac",
+        "fusion:mpape",
+        "fusion:particle",
+        "fusion:hmm",
+        "fusion:mhmm",
+    )
+    assert {(r["estimator"], r["mode"]) for r in rows} == {(e, m) for e in ("pca", "ppf") for m in modes}
     assert all(r["trials"] == 2 for r in rows)
-    assert "| Position (eq. 1, m) |" in table and "PPF" in table
+    assert "| Position (eq. 1, m) |" in table and "PPF + mpape" in table and "PPF + mpape" in table
     assert (out / "summary.csv").read_text().startswith("variant,scenario,sweep_value,estimator,mode")
     assert (out / "hist_tiny_ppf.png").stat().st_size > 5000
     files = trial_files(out)

@@ -1,0 +1,90 @@
+"""The fusion-strategy interface: per-view estimates of any estimator in, one pose out.
+
+Each view carries its candidate poses T_base_obj with scores in [0, 1], its frame's time and its
+camera pose T_base_cam (from the encoders). A strategy returns a fused pose with a confidence, or
+"no estimate" with the reason. Shared rules: no view with an estimate gives no estimate; a single
+such view degrades to its best estimate, and says so; NaN or non-rigid poses are rejected.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scanbot.errors import ScanbotError
+
+
+@dataclass
+class ViewEstimates:
+    index: int
+    time_s: float
+    T_base_cam: np.ndarray
+    candidates: list[tuple[np.ndarray, float]]  # (T_base_obj, score in [0, 1]), best first
+
+
+@dataclass
+class FusionResult:
+    T_base_obj: np.ndarray | None
+    confidence: float = 0.0
+    no_estimate_reason: str | None = None
+    inliers: list[int] = field(default_factory=list)  # indices into the flattened candidates
+    details: dict = field(default_factory=dict)
+
+
+def check_poses(poses: list[np.ndarray]) -> None:
+    """Reject NaN or non-rigid input poses with a clear message."""
+    for i, T in enumerate(poses):
+        T = np.asarray(T)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise ValueError(f"estimate {i} is not a finite 4x4 transform")
+        R = T[:3, :3]
+        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+            raise ValueError(f"estimate {i} has a rotation part that is not orthonormal with det +1")
+
+
+class FusionStrategy(abc.ABC):
+    name: str = ""
+
+    def fuse(
+        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float
+    ) -> FusionResult:
+        check_poses([T for v in views for T, _ in v.candidates])
+        with_estimates = [v for v in views if v.candidates]
+        if not with_estimates:
+            return FusionResult(None, 0.0, "no view has an estimate")
+        if len(with_estimates) == 1:
+            T, score = with_estimates[0].candidates[0]
+            return FusionResult(
+                T,
+                float(score),
+                None,
+                details={"note": f"one view only (frame {with_estimates[0].index}): its best estimate"},
+            )
+        return self._fuse(with_estimates, symmetries=symmetries, diameter_m=diameter_m)
+
+    @abc.abstractmethod
+    def _fuse(
+        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float
+    ) -> FusionResult: ...
+
+
+STRATEGIES: dict[str, type[FusionStrategy]] = {}
+
+
+def register(cls: type[FusionStrategy]) -> type[FusionStrategy]:
+    STRATEGIES[cls.name] = cls
+    return cls
+
+
+def parse_fusion_list(text: str) -> list[str]:
+    import scanbot.fusion  # noqa: F401  (registers the strategies)
+
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in STRATEGIES]
+    if unknown or not names:
+        raise ScanbotError(
+            f"unknown fusion strategy(s) {', '.join(unknown) or '(none given)'}: choose from {', '.join(sorted(STRATEGIES))}"
+        )
+    return names

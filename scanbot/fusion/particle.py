@@ -1,0 +1,120 @@
+"""Particle-filter evidence fusion (papers 003 and 004, Lee et al.).
+
+The object pose in the base frame is represented by k particles. The robot's motion is known
+(encoders) and the object does not move in the base frame, so the prediction is a small diffusion.
+The observation likelihood is eq. (7) of paper 004: four designated points transformed by the
+particle pose and by each observed pose, the Mahalanobis distance with the matching-error
+covariance S_j, weighted by the observation's similarity w_j:
+
+    p(Z_t | O_i) = sum_j w_j exp(-0.5 sum_l (Ob_TP_l^j - St_TP_l^i)^T S_j^-1 (Ob_TP_l^j - St_TP_l^i))
+
+Here the points are the object origin and three points half a diameter along its axes, and
+S_j = sigma^2 / w_j I (a less similar match is less certain). After weighting, k - k_a particles
+are resampled (systematic) and k_a are drawn from the current observations, so the filter does
+not degenerate. The filter has converged when the particles' spread falls below the thresholds;
+the frame count until then is reported (paper 004: about five).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from scanbot.evaluation.metrics import align_to_symmetric
+from scanbot.fusion.base import FusionResult, FusionStrategy, ViewEstimates, register
+from scanbot.fusion.means import pose_mean
+from scanbot.geometry.se3 import make_T, rotation_distance, so3_exp
+
+
+def _perturb(T: np.ndarray, rng: np.random.Generator, sigma_t: float, sigma_r: float) -> np.ndarray:
+    return make_T(T[:3, :3] @ so3_exp(rng.normal(0.0, sigma_r, 3)), T[:3, 3] + rng.normal(0.0, sigma_t, 3))
+
+
+@register
+class ParticleFusion(FusionStrategy):
+    name = "particle"
+
+    def __init__(
+        self,
+        *,
+        particles: int = 300,
+        from_observations: int = 60,
+        diffusion_m: float = 0.001,
+        diffusion_deg: float = 0.5,
+        observation_sigma_m: float = 0.005,
+        converged_m: float = 0.002,
+        converged_deg: float = 2.0,
+        seed: int = 0,
+    ):
+        self.k = particles
+        self.k_a = from_observations
+        self.diffusion_m, self.diffusion_rad = diffusion_m, np.radians(diffusion_deg)
+        self.sigma = observation_sigma_m
+        self.converged_m, self.converged_rad = converged_m, np.radians(converged_deg)
+        self.seed = seed
+
+    def _points(self, diameter_m: float) -> np.ndarray:
+        a = diameter_m / 2
+        return np.array([[0, 0, 0], [a, 0, 0], [0, a, 0], [0, 0, a]], dtype=float)
+
+    def _fuse(
+        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float
+    ) -> FusionResult:
+        rng = np.random.default_rng(self.seed)
+        P = self._points(diameter_m)
+        first = views[0].candidates
+        w0 = np.array([s for _, s in first], dtype=float) + 1e-9
+        picks = rng.choice(len(first), size=self.k, p=w0 / w0.sum())
+        particles = [_perturb(first[i][0], rng, 5 * self.diffusion_m, 5 * self.diffusion_rad) for i in picks]
+        converged_at = None
+        belief = particles
+        for t, view in enumerate(views[1:], start=2):
+            particles = [
+                _perturb(T, rng, self.diffusion_m, self.diffusion_rad) for T in particles
+            ]  # prediction
+            ref = pose_mean(particles[:: max(1, self.k // 50)])
+            obs = [(align_to_symmetric(ref, T, symmetries), s) for T, s in view.candidates]
+            st = np.array([T[:3, :3] @ P.T + T[:3, 3:4] for T in particles])  # (k, 3, 4) particle points
+            ob = np.array([T[:3, :3] @ P.T + T[:3, 3:4] for T, _ in obs])  # (m, 3, 4)
+            w = np.array([max(s, 1e-6) for _, s in obs])
+            d2 = ((st[:, None] - ob[None]) ** 2).sum(axis=(2, 3))  # (k, m) summed over the four points
+            like = (w[None] * np.exp(-0.5 * d2 * w[None] / self.sigma**2)).sum(
+                1
+            )  # eq. (7), S_j = sigma^2/w_j I
+            if like.sum() <= 0:  # every particle far from every observation: restart from them
+                like = np.ones(self.k)
+            weights = like / like.sum()
+            # systematic resampling to k - k_a, plus k_a drawn from the observations
+            positions = (rng.random() + np.arange(self.k - self.k_a)) / (self.k - self.k_a)
+            idx = np.minimum(np.searchsorted(np.cumsum(weights), positions), self.k - 1)
+            resampled = [particles[i] for i in idx]
+            if converged_at is None:  # the belief: the resampled particles, before the fresh draws
+                spread_m, spread_rad = self._spread(resampled)
+                if spread_m <= self.converged_m and spread_rad <= self.converged_rad:
+                    converged_at = t
+            draws = rng.choice(len(obs), size=self.k_a, p=w / w.sum())
+            particles = resampled + [
+                _perturb(obs[j][0], rng, self.diffusion_m, self.diffusion_rad) for j in draws
+            ]
+            belief = resampled
+        mean = pose_mean(belief)
+        spread_m, spread_rad = self._spread(belief)
+        close = np.mean([np.linalg.norm(T[:3, 3] - mean[:3, 3]) < 2 * self.converged_m for T in belief])
+        return FusionResult(
+            mean,
+            float(close),
+            details={
+                "converged_after_frames": converged_at,
+                "frames": len(views),
+                "spread_mm": spread_m * 1000,
+                "spread_deg": float(np.degrees(spread_rad)),
+            },
+        )
+
+    def _spread(self, particles: list[np.ndarray]) -> tuple[float, float]:
+        """(RMS distance of the particle positions from their mean, mean rotation angle from the
+        particles' mean rotation); the rotation part is compared after the translation part."""
+        mean = pose_mean(particles[:: max(1, len(particles) // 60)], method="chordal")
+        t = np.array([T[:3, 3] for T in particles])
+        spread_t = float(np.sqrt(((t - t.mean(0)) ** 2).sum(1).mean()))
+        spread_r = float(np.mean([rotation_distance(T[:3, :3], mean[:3, :3]) for T in particles[::5]]))
+        return spread_t, spread_r

@@ -1,0 +1,137 @@
+"""The fusion strategies of the related work, on hand-made cases."""
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+from scipy.spatial.transform import Rotation
+
+from scanbot.fusion import STRATEGIES, ViewEstimates, parse_fusion_list
+from scanbot.fusion.hmm import HMMFusion, transition_1d, viterbi
+from scanbot.fusion.mpape import combination_optimum
+from scanbot.geometry.se3 import look_at, make_T, rotation_distance, se3_exp
+
+TRUTH = make_T(Rotation.from_euler("xyz", [0.2, -0.1, 0.7]).as_matrix(), np.array([0.55, 0.0, 0.03]))
+EYE = [np.eye(4)]
+
+
+def view(i, candidates, T_cam=None):
+    return ViewEstimates(i, 0.1 * i, np.eye(4) if T_cam is None else T_cam, candidates)
+
+
+def noisy(T, rng, mm=1.0, deg=0.5):
+    return T @ se3_exp(np.concatenate([rng.normal(0, mm / 1000, 3), rng.normal(0, np.radians(deg), 3)]))
+
+
+def test_mpape_closed_form_equals_numeric_maximisation():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(4, 6))
+    s = np.array([0.9, 0.5, 0.7, 0.2])
+    x_star, phi = combination_optimum(x, s)
+    neg_log_phi = lambda y: 0.5 * (s * ((x - y) ** 2).sum(1)).sum()  # noqa: E731
+    numeric = minimize(neg_log_phi, np.zeros(6), method="BFGS", options={"gtol": 1e-10}).x
+    assert np.allclose(x_star, numeric, atol=1e-6)
+    assert phi == pytest.approx(np.exp(-neg_log_phi(x_star)))
+
+
+def test_mpape_correct_estimate_in_two_views_beats_a_wrong_one_in_one():
+    rng = np.random.default_rng(1)
+    wrong = make_T(Rotation.from_euler("z", 1.2).as_matrix(), TRUTH[:3, 3] + [0.03, 0.0, 0.0])
+    views = [
+        view(0, [(noisy(TRUTH, rng), 0.8)]),
+        view(1, [(noisy(TRUTH, rng), 0.8)]),
+        view(2, [(wrong, 0.95)]),
+    ]
+    views += [view(i, []) for i in range(3, 6)]
+    result = STRATEGIES["mpape"]().fuse(views, symmetries=EYE, diameter_m=0.13)
+    assert np.linalg.norm(result.T_base_obj[:3, 3] - TRUTH[:3, 3]) < 0.003
+    assert result.details["views_used"] == 2
+
+
+def test_particle_filter_converges_with_30_percent_outliers():
+    rng = np.random.default_rng(2)
+    views = []
+    for i in range(20):
+        if rng.random() < 0.3:
+            T = make_T(
+                Rotation.random(random_state=rng).as_matrix(), TRUTH[:3, 3] + rng.uniform(-0.05, 0.05, 3)
+            )
+        else:
+            T = noisy(TRUTH, rng)
+        views.append(view(i, [(T, 0.8)]))
+    result = STRATEGIES["particle"](seed=3).fuse(views, symmetries=EYE, diameter_m=0.13)
+    assert np.linalg.norm(result.T_base_obj[:3, 3] - TRUTH[:3, 3]) < 0.002
+    assert rotation_distance(result.T_base_obj[:3, :3], TRUTH[:3, :3]) < np.radians(1.0)
+    assert (
+        result.details["converged_after_frames"] is not None
+        and result.details["converged_after_frames"] <= 20
+    )
+
+
+def test_viterbi_matches_brute_force_on_a_hand_made_chain():
+    A = np.array([[0.8, 0.2], [0.3, 0.7]])
+    B = np.array([[0.9, 0.1], [0.2, 0.8], [0.3, 0.7], [0.9, 0.1]])
+    pi = np.array([0.6, 0.4])
+    path, log_p = viterbi(np.log(pi), [np.log(A)] * 3, np.log(B))
+
+    def prob(seq):
+        p = pi[seq[0]] * B[0, seq[0]]
+        for t in range(1, len(seq)):
+            p *= A[seq[t - 1], seq[t]] * B[t, seq[t]]
+        return p
+
+    best = max(itertools.product([0, 1], repeat=4), key=prob)
+    assert path == list(best)
+    assert log_p == pytest.approx(np.log(prob(best)))
+
+
+def test_hmm_transitions_follow_eq_6_for_a_known_rotation():
+    edges = np.linspace(-180, 180, 9)  # 45-degree sectors
+    A = transition_1d(edges, 10.0, circular=True)
+    assert np.allclose(A.sum(1), 1.0)
+    for i in range(8):
+        assert A[i, i] == pytest.approx(35 / 45)
+        assert A[i, (i + 1) % 8] == pytest.approx(10 / 45)  # the motion carries a tenth of a sector over
+    hmm = HMMFusion(azimuth_bins=8, elevation_bins=3)
+    cam0 = look_at(np.array([0.3, 0.0, 0.4]), np.array([0.55, 0.0, 0.0]))
+    turn = make_T(Rotation.from_euler("z", 10, degrees=True).as_matrix(), np.zeros(3))
+    about = make_T(np.eye(3), np.array([0.55, 0.0, 0.0]))
+    cam1 = about @ turn @ np.linalg.inv(about) @ cam0  # the camera orbits the object by 10 degrees
+    T = hmm.transition(cam0, cam1)
+    assert np.allclose(T.sum(1), 1.0)
+    assert np.allclose(T, np.kron(A, np.eye(3)), atol=1e-9)
+    constant = STRATEGIES["mhmm"]().transition(cam0, cam1)
+    assert np.allclose(constant, 1.0 / 24)
+
+
+def test_hmm_prefers_estimates_that_follow_the_motion():
+    """Two camps of estimates; only one moves through the sectors as the camera does."""
+    centre = np.array([0.55, 0.0, 0.0])
+    rng = np.random.default_rng(4)
+    wrong = make_T(Rotation.from_euler("z", 2.0).as_matrix(), centre)
+    views = []
+    for i in range(12):
+        az = np.radians(120 + 10 * i)
+        eye = centre + 0.45 * np.array([np.cos(az) * 0.6, np.sin(az) * 0.6, 0.8])
+        cam = look_at(eye, centre)
+        truth = make_T(TRUTH[:3, :3], centre)
+        # the wrong camp is the wrong pose each frame, relabelled at random: it does not move smoothly
+        bad = make_T(Rotation.random(random_state=rng).as_matrix(), centre) if i % 2 else wrong
+        views.append(view(i, [(noisy(truth, rng), 0.6), (bad, 0.65)], cam))
+    result = STRATEGIES["hmm"]().fuse(views, symmetries=EYE, diameter_m=0.13)
+    assert rotation_distance(result.T_base_obj[:3, :3], TRUTH[:3, :3]) < np.radians(3)
+
+
+def test_degenerate_inputs():
+    for name, cls in STRATEGIES.items():
+        strategy = cls()
+        assert strategy.fuse([view(0, []), view(1, [])], symmetries=EYE, diameter_m=0.1).no_estimate_reason
+        one = strategy.fuse([view(0, [(TRUTH, 0.7)]), view(1, [])], symmetries=EYE, diameter_m=0.1)
+        assert np.allclose(one.T_base_obj, TRUTH) and "one view only" in one.details["note"], name
+        bad = np.full((4, 4), np.nan)
+        with pytest.raises(ValueError, match="not a finite"):
+            strategy.fuse([view(0, [(bad, 0.5)]), view(1, [(TRUTH, 0.5)])], symmetries=EYE, diameter_m=0.1)
+    assert parse_fusion_list("ransac,hmm") == ["ransac", "hmm"]
+    with pytest.raises(Exception, match="choose from hmm, mhmm, mpape, particle, ransac"):
+        parse_fusion_list("kalman")
