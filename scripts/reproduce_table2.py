@@ -45,7 +45,8 @@ def main() -> None:
 Command: `python scripts/reproduce_table2.py --trials {args.trials} --workers {args.workers}`
 Machine: {platform.machine()}, {os.cpu_count()} cores, no GPU (Mesa llvmpipe), Python {platform.python_version()}
 Date: {datetime.date.today().isoformat()}; wall time {wall / 60:.1f} min for {len(SCENES)} objects x {args.trials} trials
-(a trial: scan, reconstruction, PCA, PPF, LINE-2D, each single and multi view; hand-eye
+(a trial: scan, reconstruction, PCA, PPF, LINE-2D, each single and multi view and fused by
+the five strategies of docs/fusion.md; hand-eye
 calibration once per object).
 
 The paper reports the mean absolute deviation from the median of 100 repeated estimates
