@@ -34,3 +34,15 @@ class CalibrationError(ScanbotError):
 
 class ReconstructionError(ScanbotError):
     """No usable object points in any keyframe."""
+
+
+def parse_name_list(text: str, known, what: str) -> list[str]:
+    """Comma-separated names, each one of ``known``; ``what`` names the kind in the message
+    (e.g. "estimator(s)")."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in known]
+    if unknown or not names:
+        raise ScanbotError(
+            f"unknown {what} {', '.join(unknown) or '(none given)'}: choose from {', '.join(sorted(known))}"
+        )
+    return names

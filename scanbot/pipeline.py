@@ -297,6 +297,7 @@ class ReconstructionStage:
     frames: dict[int, Frame]
     scan: ScanRecord
     T_tool_cam: np.ndarray
+    view_cache: dict = field(default_factory=dict)  # frame index -> (Observation | None, T_base_cam, time_s)
 
 
 def run_reconstruct(
@@ -440,25 +441,38 @@ def _single_keyframe(scenario: Scenario, keyframes: list[int]) -> int:
     return keyframes[len(keyframes) // 2]
 
 
+def frame_observation(
+    stage: ReconstructionStage, scenario: Scenario, index: int
+) -> tuple[Observation | None, np.ndarray, float]:
+    """One frame's object cloud as the reconstruction processes it (None when the segmentation is
+    empty), its FK camera pose and time; computed once per frame and stage, shared by the
+    single-view estimates and the per-view estimates of the fusion strategies."""
+    if index not in stage.view_cache:
+        frame = stage.frames.get(index) or stage.scan.load_frame(index)
+        kin = ur5()
+        view = frame_view(
+            frame,
+            intr=stage.scan.intrinsics,
+            T_tool_cam=stage.T_tool_cam,
+            spec=scenario.reconstruction,
+            segmentation=scenario.segmentation,
+            kin=kin,
+        )
+        obs = None
+        if view is not None:
+            cloud = view[3]
+            obs = Observation(np.asarray(cloud.points), np.asarray(cloud.normals), "single", [index])
+        stage.view_cache[index] = (obs, kin.fk(frame.joints_rad) @ stage.T_tool_cam, frame.time_s)
+    return stage.view_cache[index]
+
+
 def observations(
     stage: ReconstructionStage, scenario: Scenario
 ) -> tuple[dict[str, Observation | None], dict]:
     """``single``: one keyframe's cloud (as the reconstruction processes it); ``multi``: the
     reconstruction. A single frame with no object pixels gives None (no estimate)."""
-    keyframes = stage.scan.meta["keyframes"]
-    index = _single_keyframe(scenario, keyframes)
-    frame = stage.frames.get(index) or stage.scan.load_frame(index)
-    view = frame_view(
-        frame,
-        intr=stage.scan.intrinsics,
-        T_tool_cam=stage.T_tool_cam,
-        spec=scenario.reconstruction,
-        segmentation=scenario.segmentation,
-    )
-    single = None
-    if view is not None:
-        cloud = view[3]
-        single = Observation(np.asarray(cloud.points), np.asarray(cloud.normals), "single", [index])
+    index = _single_keyframe(scenario, stage.scan.meta["keyframes"])
+    single, _, _ = frame_observation(stage, scenario, index)
     rec = stage.reconstruction
     multi = Observation(rec.points_base, rec.normals_base, "multi", [s.index for s in rec.steps])
     return {"single": single, "multi": multi}, {"single_frame": index}
@@ -667,26 +681,13 @@ def keyframe_views(
 ) -> list[ViewEstimates]:
     """A 3D estimator's per-view estimates: its top candidates on every keyframe's own cloud."""
     views = []
-    kin = ur5()
     for index in stage.scan.meta["keyframes"]:
-        frame = stage.frames.get(index) or stage.scan.load_frame(index)
-        view = frame_view(
-            frame,
-            intr=stage.scan.intrinsics,
-            T_tool_cam=stage.T_tool_cam,
-            spec=scenario.reconstruction,
-            segmentation=scenario.segmentation,
-            kin=kin,
-        )
+        obs, T_base_cam, time_s = frame_observation(stage, scenario, index)
         candidates = []
-        if view is not None:
-            cloud = view[3]
-            est = estimator.estimate(
-                Observation(np.asarray(cloud.points), np.asarray(cloud.normals), "single", [index]), model
-            )
+        if obs is not None:
+            est = estimator.estimate(obs, model)
             candidates = [(T, float(np.clip(s, 0.0, 1.0))) for T, s in est.candidates[:3]]
-        T_base_cam = kin.fk(frame.joints_rad) @ stage.T_tool_cam
-        views.append(ViewEstimates(index, frame.time_s, T_base_cam, candidates))
+        views.append(ViewEstimates(index, time_s, T_base_cam, candidates))
     return views
 
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 
-from scanbot.errors import ScanbotError
+from scanbot.errors import ScanbotError, parse_name_list
 from scanbot.models import ModelInfo, load_mesh
 
 
@@ -115,10 +115,4 @@ def get_estimator(name: str, **kwargs) -> Estimator:
 
 
 def parse_estimator_list(text: str) -> list[str]:
-    names = [n.strip() for n in text.split(",") if n.strip()]
-    unknown = [n for n in names if n not in ESTIMATORS]
-    if unknown or not names:
-        raise ScanbotError(
-            f"unknown estimator(s) {', '.join(unknown) or '(none given)'}: choose from {', '.join(sorted(ESTIMATORS))}"
-        )
-    return names
+    return parse_name_list(text, ESTIMATORS, "estimator(s)")

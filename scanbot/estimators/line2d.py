@@ -22,6 +22,7 @@ import hashlib
 import json
 import os
 import shutil
+import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -111,8 +112,6 @@ def build_library(
     *,
     progress: bool = True,
 ) -> TemplateLibrary:
-    import time
-
     t0 = time.perf_counter()
     world = _template_world(info, intr)
     data = mujoco.MjData(world.model)
@@ -323,8 +322,6 @@ class Line2DEstimator(Estimator):
         intr: Intrinsics,
         T_base_cam: np.ndarray,
     ) -> tuple[Estimate, list[FrameMatch]]:
-        import time
-
         t0 = time.perf_counter()
         matches = match_frame(lib, rgb, depth_m, intr, self.spec)
         candidates = [(T_base_cam @ m.T_cam_obj, m.similarity) for m in matches]

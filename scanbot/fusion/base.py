@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scanbot.errors import ScanbotError
+from scanbot.errors import parse_name_list
 
 
 @dataclass
@@ -81,10 +81,4 @@ def register(cls: type[FusionStrategy]) -> type[FusionStrategy]:
 def parse_fusion_list(text: str) -> list[str]:
     import scanbot.fusion  # noqa: F401  (registers the strategies)
 
-    names = [n.strip() for n in text.split(",") if n.strip()]
-    unknown = [n for n in names if n not in STRATEGIES]
-    if unknown or not names:
-        raise ScanbotError(
-            f"unknown fusion strategy(s) {', '.join(unknown) or '(none given)'}: choose from {', '.join(sorted(STRATEGIES))}"
-        )
-    return names
+    return parse_name_list(text, STRATEGIES, "fusion strategy(s)")
