@@ -8,7 +8,6 @@ forward kinematics of the encoder readings. cv2.calibrateHandEye then solves AX 
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,12 +15,12 @@ import cv2
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from scanbot.config import HANDEYE_METHODS, Scenario
+from scanbot.config import HANDEYE_METHODS, CalibrationSpec, Scenario
 from scanbot.errors import CalibrationError, IKError
 from scanbot.geometry.camera import Intrinsics
 from scanbot.geometry.se3 import inv_T, look_at, make_T, rotation_angle, so3_exp
+from scanbot.io import read_json, write_json
 from scanbot.kinematics import UR5Kinematics, ur5
-from scanbot.scan_io import write_json_atomic
 from scanbot.sim.camera import RGBDRenderer
 from scanbot.sim.noise import apply_rgb_noise
 from scanbot.sim.robot import CameraVibration, Encoders, RobotSim
@@ -275,27 +274,21 @@ def calibrate(scenario: Scenario, *, method: str | None = None) -> HandEyeResult
     )
 
 
-def write_handeye(result: HandEyeResult, out_dir: Path) -> Path:
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / "handeye.json"
-    write_json_atomic(path, result.to_dict())
-    return path
+def write_handeye(data: dict, path: Path) -> Path:
+    """Write a calibration (``HandEyeResult.to_dict()``) to ``path`` atomically."""
+    return write_json(path, data)
 
 
 def load_handeye(path: Path) -> dict | None:
     """The stored calibration, or None when missing or unreadable (it is then redone)."""
-    try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
-    if data.get("format") != HANDEYE_FORMAT or "T_tool_cam" not in data:
+    data = read_json(path)
+    if data is None or data.get("format") != HANDEYE_FORMAT or "T_tool_cam" not in data:
         return None
     return data
 
 
-def T_tool_cam_for_pipeline(scenario: Scenario, handeye: dict) -> np.ndarray:
+def T_tool_cam_for_pipeline(spec: CalibrationSpec, handeye: dict) -> np.ndarray:
     """The hand-eye transform the pipeline uses: the estimate (or the truth when the scenario
     asks), composed with the scenario's injected calibration error."""
-    key = "T_tool_cam_true" if scenario.calibration.use_truth else "T_tool_cam"
-    return np.asarray(handeye[key]) @ pose_spec_to_T(scenario.calibration.inject_error)
+    key = "T_tool_cam_true" if spec.use_truth else "T_tool_cam"
+    return np.asarray(handeye[key]) @ pose_spec_to_T(spec.inject_error)

@@ -1,5 +1,8 @@
-"""The ``scanbot`` command. Bad input prints one message naming the cause and the fix, and exits
-with status 2; nothing half-written is left behind."""
+"""The ``scanbot`` command: argument parsing only, one call into scanbot.commands per command.
+
+Bad input prints one message naming the cause and the fix, and exits with status 2; nothing
+half-written is left behind.
+"""
 
 from __future__ import annotations
 
@@ -10,41 +13,53 @@ from pathlib import Path
 EXIT_BAD_INPUT = 2
 
 
+def _scenario_arguments(p: argparse.ArgumentParser, *, seed: bool = True) -> None:
+    p.add_argument("scenario", type=Path, help="scenario YAML, e.g. scenes/default.yaml")
+    p.add_argument(
+        "--set",
+        dest="settings",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. --set estimators.ppf.angle_bins=24 (repeatable)",
+    )
+    if seed:
+        p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="scanbot", description="Simulated eye-in-hand scans and pose estimation."
     )
     sub = parser.add_subparsers(dest="command", required=True)
+    rerun = {"type": Path, "default": None, "metavar": "FILE.rrd", "help": "also write a Rerun recording"}
+
     scan = sub.add_parser("scan", help="simulate the pre-scan and write its frames")
-    scan.add_argument("scenario", type=Path, help="scenario YAML, e.g. scenes/default.yaml")
+    _scenario_arguments(scan)
     scan.add_argument("--out", type=Path, required=True, help="output directory for the scan")
-    scan.add_argument(
-        "--rerun", type=Path, default=None, metavar="FILE.rrd", help="also write a Rerun recording"
-    )
-    scan.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    scan.add_argument("--rerun", **rerun)
     scan.add_argument("--quiet", action="store_true", help="no progress bar")
 
     cal = sub.add_parser("calibrate", help="hand-eye calibration from a simulated ChArUco board")
-    cal.add_argument("scenario", type=Path)
+    _scenario_arguments(cal)
     cal.add_argument("--out", type=Path, required=True, help="output directory (handeye.json)")
     cal.add_argument(
         "--method", default=None, help="tsai, park, horaud, andreff or daniilidis (default: scenario's)"
     )
-    cal.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd")
-    cal.add_argument("--seed", type=int, default=None)
+    cal.add_argument("--rerun", **rerun)
 
     rec = sub.add_parser("reconstruct", help="calibrate, scan and fuse the keyframes into one object cloud")
-    rec.add_argument("scenario", type=Path)
+    _scenario_arguments(rec)
     rec.add_argument("--out", type=Path, required=True, help="output directory (reconstruction.ply/.json)")
     rec.add_argument("--scan", type=Path, default=None, help="an existing scan directory (default: scan now)")
     rec.add_argument("--handeye", type=Path, default=None, help="a handeye.json (default: calibrate, cached)")
-    rec.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd")
-    rec.add_argument("--seed", type=int, default=None)
+    rec.add_argument("--rerun", **rerun)
     rec.add_argument("--quiet", action="store_true", help="no progress bar")
+
     run = sub.add_parser(
         "run", help="the main job: calibrate, scan, reconstruct, estimate (single and multi view)"
     )
-    run.add_argument("scenario", type=Path)
+    _scenario_arguments(run)
     run.add_argument("--out", type=Path, required=True, help="output directory (results.json and the stages)")
     run.add_argument(
         "--estimators", default=None, help="comma-separated, e.g. pca,ppf (default: the scenario's)"
@@ -52,13 +67,15 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--fusion", default=None, help="comma-separated: ransac,mpape,particle,hmm,mhmm (default: all)"
     )
-    run.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd")
-    run.add_argument("--seed", type=int, default=None)
+    run.add_argument("--rerun", **rerun)
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+
     cmp = sub.add_parser(
         "compare", help="repeated trials: the paper's Table 2 and Fig. 7, ground-truth statistics, sweeps"
     )
     cmp.add_argument("scenarios", type=Path, nargs="+")
+    cmp.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a key in every scenario (repeatable)")  # fmt: skip
     cmp.add_argument("--trials", type=int, required=True, help="trials per scenario (and sweep value)")
     cmp.add_argument("--out", type=Path, required=True, help="experiment directory (resumable)")
     cmp.add_argument("--workers", type=int, default=2)
@@ -69,6 +86,9 @@ def _parser() -> argparse.ArgumentParser:
     cmp.add_argument("--estimators", default=None, help="comma-separated (default: the scenario's)")
     cmp.add_argument("--fusion", default=None, help="comma-separated fusion strategies (default: all)")
     cmp.add_argument("--quiet", action="store_true")
+
+    cfg = sub.add_parser("config", help="print the resolved scenario (every key with its value) as YAML")
+    _scenario_arguments(cfg)
     return parser
 
 
@@ -79,31 +99,51 @@ def _check_rrd(path: Path | None) -> None:
         raise ScanbotError(f"--rerun {path} must end in .rrd")
 
 
-def _cmd_scan(args: argparse.Namespace) -> int:
+def _scenario(args: argparse.Namespace):
     from scanbot.config import load_scenario
-    from scanbot.pipeline import run_scan
+
+    return load_scenario(args.scenario, seed=getattr(args, "seed", None), settings=args.settings)
+
+
+def _names(args: argparse.Namespace) -> tuple[list[str] | None, list[str] | None]:
+    from scanbot.estimators import parse_estimator_list
+    from scanbot.fusion import parse_fusion_list
+
+    names = parse_estimator_list(args.estimators) if args.estimators is not None else None
+    fusion = parse_fusion_list(args.fusion) if args.fusion is not None else None
+    return names, fusion
+
+
+def _cmd_config(args: argparse.Namespace) -> int:
+    from scanbot import commands
+
+    print(commands.config(_scenario(args)), end="")
+    return 0
+
+
+def _cmd_scan(args: argparse.Namespace) -> int:
+    from scanbot import commands
 
     _check_rrd(args.rerun)
-    scenario = load_scenario(args.scenario, seed=args.seed)
-    summary = run_scan(scenario, args.out, rerun_path=args.rerun, progress=not args.quiet)
+    scenario = _scenario(args)
+    summary = commands.scan(scenario, args.out, rerun_path=args.rerun, progress=not args.quiet)
     for warning in summary.warnings:
         print(f"warning: {warning}", file=sys.stderr)
     print(
         f"scan of '{scenario.name}' (seed {scenario.seed}): {summary.frames} frames, target seen in "
         f"{summary.frames_with_target}, {summary.wall_s:.1f} s -> {summary.out_dir}/scan.json"
     )
-    if summary.rerun_path:
-        print(f"rerun recording -> {summary.rerun_path}")
+    if args.rerun:
+        print(f"rerun recording -> {args.rerun}")
     return 0
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from scanbot.config import load_scenario
-    from scanbot.pipeline import run_calibrate
+    from scanbot import commands
 
     _check_rrd(args.rerun)
-    scenario = load_scenario(args.scenario, seed=args.seed)
-    result = run_calibrate(scenario, args.out, method=args.method, rerun_path=args.rerun)
+    scenario = _scenario(args)
+    result = commands.calibrate(scenario, args.out, method=args.method, rerun_path=args.rerun)
     for note in result.notes:
         print(f"note: {note}", file=sys.stderr)
     data = result.to_dict()
@@ -119,12 +159,11 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def _cmd_reconstruct(args: argparse.Namespace) -> int:
-    from scanbot.config import load_scenario
-    from scanbot.pipeline import run_reconstruct
+    from scanbot import commands
 
     _check_rrd(args.rerun)
-    scenario = load_scenario(args.scenario, seed=args.seed)
-    report, notes = run_reconstruct(
+    scenario = _scenario(args)
+    report, notes = commands.reconstruct(
         scenario,
         args.out,
         scan_dir=args.scan,
@@ -150,17 +189,14 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from scanbot.config import load_scenario
-    from scanbot.estimators import parse_estimator_list
-    from scanbot.fusion import parse_fusion_list
-    from scanbot.pipeline import results_table, run_main
+    from scanbot import commands
+    from scanbot.stages.results import results_table
 
     _check_rrd(args.rerun)
-    names = parse_estimator_list(args.estimators) if args.estimators is not None else None
-    fusion = parse_fusion_list(args.fusion) if args.fusion is not None else None
-    scenario = load_scenario(args.scenario, seed=args.seed)
-    payload, notes = run_main(
-        scenario, args.out, estimators=names, rerun_path=args.rerun, progress=not args.quiet, fusion=fusion
+    names, fusion = _names(args)
+    scenario = _scenario(args)
+    payload, notes = commands.run(
+        scenario, args.out, estimators=names, fusion=fusion, rerun_path=args.rerun, progress=not args.quiet
     )
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
@@ -176,13 +212,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from scanbot.config import load_scenario
-    from scanbot.estimators import parse_estimator_list
-    from scanbot.fusion import parse_fusion_list
-    from scanbot.pipeline import run_compare
+    from scanbot.experiments.compare import run_compare
 
-    names = parse_estimator_list(args.estimators) if args.estimators is not None else None
-    fusion = parse_fusion_list(args.fusion) if args.fusion is not None else None
-    scenarios = [load_scenario(p) for p in args.scenarios]
+    names, fusion = _names(args)
+    scenarios = [load_scenario(p, settings=args.settings) for p in args.scenarios]
     _, table = run_compare(
         scenarios,
         args.out,
@@ -199,19 +232,22 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+COMMANDS = {
+    "scan": _cmd_scan,
+    "calibrate": _cmd_calibrate,
+    "reconstruct": _cmd_reconstruct,
+    "run": _cmd_run,
+    "compare": _cmd_compare,
+    "config": _cmd_config,
+}
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from scanbot.errors import ScanbotError
 
     try:
-        commands = {
-            "scan": _cmd_scan,
-            "calibrate": _cmd_calibrate,
-            "reconstruct": _cmd_reconstruct,
-            "run": _cmd_run,
-            "compare": _cmd_compare,
-        }
-        return commands[args.command](args)
+        return COMMANDS[args.command](args)
     except ScanbotError as exc:
         print(f"scanbot: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

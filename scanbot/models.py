@@ -18,6 +18,7 @@ import numpy as np
 import trimesh
 
 from scanbot.errors import ModelError
+from scanbot.geometry.symmetry import symmetry_transforms
 
 MM_TO_M = 1e-3
 MESH_SUFFIXES = (".ply", ".stl", ".obj")
@@ -43,6 +44,10 @@ class ModelInfo:
     size_m: tuple[float, float, float]
     symmetries_discrete: tuple[np.ndarray, ...]
     symmetries_continuous: tuple[tuple[np.ndarray, np.ndarray], ...]
+
+    def symmetries(self) -> list[np.ndarray]:
+        """Every symmetry transform T_obj_obj' (identity first), continuous ones sampled."""
+        return symmetry_transforms(self.symmetries_discrete, self.symmetries_continuous)
 
     def file_hash(self) -> str:
         """SHA-256 of the mesh file: the key for caches built from this model."""

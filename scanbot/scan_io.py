@@ -23,8 +23,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from scanbot.errors import OutputError, ScanError
+from scanbot.errors import ScanError
 from scanbot.geometry.camera import Intrinsics
+from scanbot.io import replace_path, write_json
 from scanbot.sim.scan import Frame
 
 SCAN_FORMAT = "scanbot-scan/1"
@@ -39,62 +40,11 @@ PNG_FAST = [
 PNG_MASK = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
 
 
-def check_output_dir(out_dir: Path, *, marker: str, fingerprint: str, what: str) -> None:
-    """Refuse an output directory that holds anything but a result with the same fingerprint.
-
-    ``marker`` is the metadata file of the result kind (scan.json); an empty or missing directory
-    is fine, and so is one holding the same result (it is replaced).
-    """
-    if not out_dir.exists():
-        return
-    if not out_dir.is_dir():
-        raise OutputError(f"--out {out_dir} is a file, not a directory: choose another path")
-    entries = list(out_dir.iterdir())
-    if not entries:
-        return
-    meta_path = out_dir / marker
-    if not meta_path.is_file():
-        raise OutputError(
-            f"--out {out_dir} is not empty and holds no {marker}: choose an empty or new directory"
-        )
-    check_same_result(meta_path, fingerprint=fingerprint, what=what)
-
-
-def check_same_result(meta_path: Path, *, fingerprint: str, what: str) -> None:
-    """Refuse to replace a stored result (its metadata file) made from other settings."""
-    try:
-        existing = json.loads(meta_path.read_text()).get("fingerprint")
-    except (OSError, json.JSONDecodeError, AttributeError):
-        existing = None
-    if existing != fingerprint:
-        raise OutputError(
-            f"--out {meta_path.parent} already holds a different {what} (fingerprint {existing}, this one is "
-            f"{fingerprint}): choose another --out or delete the directory"
-        )
-
-
-def write_json_atomic(path: Path, payload: dict) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(payload, indent=1) + "\n")
-    os.replace(tmp, path)
-
-
-def replace_dir(staging: Path, final: Path) -> None:
-    """Move a completed staging directory to ``final``, replacing what is there."""
-    old = None
-    if final.exists():
-        old = final.with_name(f".{final.name}.old-{os.getpid()}")
-        os.replace(final, old)
-    os.replace(staging, final)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
 def _matrix(T: np.ndarray) -> list[list[float]]:
     return np.asarray(T, dtype=float).tolist()
 
 
-def frame_meta(frame: Frame, file_name: str) -> dict:
+def frame_meta(frame: Frame, file_name: str, target_instance_id: int) -> dict:
     """A frame's entry in scan.json."""
     return {
         "index": frame.index,
@@ -104,7 +54,7 @@ def frame_meta(frame: Frame, file_name: str) -> dict:
         "joints_true_rad": frame.joints_true_rad.tolist(),
         "T_base_cam_gt": _matrix(frame.T_base_cam_gt),
         "T_base_obj_gt": [_matrix(T) for T in frame.T_base_obj_gt],
-        "target_pixels": int((frame.mask == 1).sum()),
+        "target_pixels": int((frame.mask == target_instance_id).sum()),
         "rgb": f"rgb/{file_name}",
         "depth": f"depth/{file_name}",
         "mask": f"mask/{file_name}",
@@ -117,7 +67,6 @@ class ScanWriter:
 
     def __init__(self, out_dir: Path, *, header: dict) -> None:
         self.out_dir = Path(out_dir)
-        check_output_dir(self.out_dir, marker="scan.json", fingerprint=header["fingerprint"], what="scan")
         self.out_dir.parent.mkdir(parents=True, exist_ok=True)
         self.staging = self.out_dir.with_name(f".{self.out_dir.name}.partial-{os.getpid()}")
         shutil.rmtree(self.staging, ignore_errors=True)
@@ -145,7 +94,7 @@ class ScanWriter:
         self._jobs.append(self._pool.submit(self._write, f"rgb/{name}", frame.rgb[..., ::-1], PNG_FAST))
         self._jobs.append(self._pool.submit(self._write, f"depth/{name}", depth_units, PNG_FAST))
         self._jobs.append(self._pool.submit(self._write, f"mask/{name}", frame.mask, PNG_MASK))
-        self.frames.append(frame_meta(frame, name))
+        self.frames.append(frame_meta(frame, name, self.header["target_instance_id"]))
 
     def commit(self) -> Path:
         """Finish the writes, check the scan saw its object, and move it into place."""
@@ -157,8 +106,8 @@ class ScanWriter:
                     "the camera saw the target object in no frame: check 'objects[0].position_xy_m', "
                     "'trajectory' (standoff, elevation, azimuths) and 'camera.T_tool_cam'"
                 )
-            write_json_atomic(self.staging / "scan.json", {**self.header, "frames": self.frames})
-            replace_dir(self.staging, self.out_dir)
+            write_json(self.staging / "scan.json", {**self.header, "frames": self.frames})
+            replace_path(self.staging, self.out_dir)
         except BaseException:
             self.abort()
             raise
@@ -171,17 +120,37 @@ class ScanWriter:
         shutil.rmtree(self.staging, ignore_errors=True)
 
 
+class ScanMeta:
+    """What scan.json says, shared by scans on disk and in memory."""
+
+    meta: dict
+
+    @property
+    def frames(self) -> list[dict]:
+        return self.meta["frames"]
+
+    @property
+    def keyframes(self) -> list[int]:
+        return self.meta["keyframes"]
+
+    @property
+    def target(self) -> dict:
+        """The target object's entry (model, instance_id, T_base_obj_gt)."""
+        target_id = self.meta["target_instance_id"]
+        return next(o for o in self.meta["objects"] if o["instance_id"] == target_id)
+
+    @property
+    def T_base_obj_gt(self) -> np.ndarray:
+        return np.asarray(self.target["T_base_obj_gt"])
+
+
 @dataclass
-class ScanRecord:
+class ScanRecord(ScanMeta):
     """A scan read back from disk; images are loaded per frame on demand."""
 
     path: Path
     meta: dict
     intrinsics: Intrinsics
-
-    @property
-    def frames(self) -> list[dict]:
-        return self.meta["frames"]
 
     def load_frame(self, index: int) -> Frame:
         f = self.frames[index]
@@ -221,7 +190,7 @@ def load_scan(path: Path) -> ScanRecord:
 
 
 @dataclass
-class MemoryScan:
+class MemoryScan(ScanMeta):
     """A scan held in memory (experiments: no PNG round trip), with ScanRecord's interface."""
 
     meta: dict
@@ -231,12 +200,9 @@ class MemoryScan:
 
     @classmethod
     def capture(cls, header: dict, frames: list[Frame], intrinsics: Intrinsics) -> MemoryScan:
-        meta = {**header, "frames": [frame_meta(f, f"{f.index:06d}.png") for f in frames]}
+        target = header["target_instance_id"]
+        meta = {**header, "frames": [frame_meta(f, f"{f.index:06d}.png", target) for f in frames]}
         return cls(meta, intrinsics, frames)
-
-    @property
-    def frames(self) -> list[dict]:
-        return self.meta["frames"]
 
     def load_frame(self, index: int) -> Frame:
         return self._frames[index]

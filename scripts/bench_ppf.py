@@ -19,13 +19,13 @@ import cv2
 import numpy as np
 import trimesh
 
-from scanbot.config import load_scenario
-from scanbot.estimators import Observation, get_estimator, model_cloud
-from scanbot.estimators.base import ModelCloud
-from scanbot.estimators.ppf import PPFParams, orient_from_mean, train
+from scanbot.commands import reconstruction_in
+from scanbot.config import PPFSpec, load_scenario
+from scanbot.estimators import EstimatorContext, ModelCloud, get_estimator_class, model_cloud
+from scanbot.estimators.ppf import orient_from_mean, train
 from scanbot.evaluation.metrics import pose_errors
 from scanbot.models import get_model, load_mesh
-from scanbot.pipeline import observations, reconstruction_stage
+from scanbot.perception.views import ObjectCloud, ViewSource
 
 
 def opencv_ppf(model_pc: np.ndarray, scene_pc: np.ndarray) -> tuple[float, float, np.ndarray | None]:
@@ -56,12 +56,28 @@ def main() -> None:
     normals = orient_from_mean(np.asarray(pts), mesh.face_normals[face])
     model_pc = np.hstack([pts, normals]).astype(np.float32)
     ours_model = ModelCloud(info, np.asarray(pts), normals, np.asarray(mesh.vertices))
-    stage = reconstruction_stage(scenario, args.work, progress=False)
-    T_gt = np.asarray(stage.scan.meta["objects"][0]["T_base_obj_gt"])
-    obs, _ = observations(stage, scenario)
+    done = reconstruction_in(scenario, args.work, rlog=None, progress=False)
+    scan = done.scan
+    T_gt = scan.T_base_obj_gt
+    views = ViewSource(
+        scan,
+        T_tool_cam=done.result.T_tool_cam,
+        segmentation=scenario.segmentation,
+        reconstruction=scenario.reconstruction,
+    )
+    obs = {"single": views.view(scan.keyframes[len(scan.keyframes) // 2]).cloud, "multi": done.result.cloud}
     full_model = model_cloud(info)
+    ppf = get_estimator_class("ppf")(
+        PPFSpec(), model=full_model, context=EstimatorContext(scan.intrinsics, scenario.trajectory.standoff_m)
+    )
+
+    def errors(T):
+        return pose_errors(
+            T, T_gt, points_obj=full_model.vertices, symmetries=info.symmetries(), diameter_m=info.diameter_m
+        )
+
     t0 = time.perf_counter()
-    train(ours_model, PPFParams())
+    train(ours_model, PPFSpec())
     ours_train_s = time.perf_counter() - t0
     print(
         f"model {info.name}: {args.model_points} points; scenes: single {len(obs['single'].points_base)} points, "
@@ -69,9 +85,9 @@ def main() -> None:
     )
     print(f"{'detector':<10}{'scene':<8}{'train s':>9}{'match s':>9}{'rot err deg':>13}{'trans err mm':>14}")
     for mode in ("single", "multi"):
-        o: Observation = obs[mode]
-        est = get_estimator("ppf").estimate(o, full_model)
-        err = pose_errors(est.best, T_gt, info, full_model.vertices)
+        o: ObjectCloud = obs[mode]
+        est = ppf.estimate_cloud(o)
+        err = errors(est.best)
         print(
             f"{'scanbot':<10}{mode:<8}{ours_train_s:>9.2f}{est.time_s:>9.3f}{err.rot_err_deg:>13.3f}{err.trans_err_mm:>14.3f}"
         )
@@ -84,7 +100,7 @@ def main() -> None:
         if T is None:
             print(f"{'opencv':<10}{mode:<8}{train_s:>9.2f}{match_s:>9.3f}  no pose")
             continue
-        err = pose_errors(T, T_gt, info, full_model.vertices)
+        err = errors(T)
         print(
             f"{'opencv':<10}{mode:<8}{train_s:>9.2f}{match_s:>9.3f}{err.rot_err_deg:>13.3f}{err.trans_err_mm:>14.3f}"
         )

@@ -25,11 +25,11 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from scanbot.config import load_scenario  # noqa: E402
-from scanbot.pipeline import run_scan  # noqa: E402
 from scanbot.sim.camera import RGBDRenderer  # noqa: E402
 from scanbot.sim.noise import apply_depth_noise, apply_rgb_noise  # noqa: E402
 from scanbot.sim.robot import RobotSim  # noqa: E402
 from scanbot.sim.scan import Scanner  # noqa: E402
+from scanbot.stages.scan import record_scan  # noqa: E402
 
 
 def render_times(scanner: Scanner) -> dict[str, float]:
@@ -86,10 +86,10 @@ def main() -> None:
     for i in range(args.repeats):
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            summary = run_scan(scenario, Path(tmp) / f"scan{i}", progress=False)
+            summary = record_scan(scenario, Path(tmp) / f"scan{i}", progress=False)
             walls.append(time.perf_counter() - t0)
         assert summary.frames == n
-    # run_scan also builds the world and plans the trajectory once; measure that apart
+    # record_scan also builds the world and plans the trajectory once; measure that apart
     t0 = time.perf_counter()
     Scanner(scenario)
     setup_s = time.perf_counter() - t0

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from scanbot.config import load_scenario
-from scanbot.pipeline import run_compare
+from scanbot.experiments.compare import run_compare
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ["pvc_elbow", "pvc_tee", "pvc_valve", "pvc_junction_box"]

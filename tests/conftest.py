@@ -49,9 +49,9 @@ def tiny() -> Scenario:
 
 @pytest.fixture(scope="session")
 def tiny_scan_dir(tmp_path_factory, tiny) -> Path:
-    from scanbot.pipeline import run_scan
+    from scanbot.commands import scan
 
     out = tmp_path_factory.mktemp("scan") / "tiny"
     rrd = out.parent / "tiny.rrd"
-    run_scan(tiny, out, rerun_path=rrd, progress=False)
+    scan(tiny, out, rerun_path=rrd, progress=False)
     return out

@@ -44,9 +44,9 @@ def test_simulated_calibration_recovers_the_true_mount(small_calibration):
 def test_pipeline_uses_estimate_truth_or_injected_error(small_calibration):
     scenario, result = small_calibration
     data = result.to_dict()
-    assert np.allclose(T_tool_cam_for_pipeline(scenario, data), result.T_tool_cam)
+    assert np.allclose(T_tool_cam_for_pipeline(scenario.calibration, data), result.T_tool_cam)
     truth = scenario.replace(calibration=scenario.calibration.__class__(use_truth=True))
-    assert np.allclose(T_tool_cam_for_pipeline(truth, data), result.T_tool_cam_true)
+    assert np.allclose(T_tool_cam_for_pipeline(truth.calibration, data), result.T_tool_cam_true)
     injected = scenario_from_dict(
         {
             "calibration": {
@@ -55,7 +55,7 @@ def test_pipeline_uses_estimate_truth_or_injected_error(small_calibration):
             }
         }
     )
-    t_mm, r_deg = pose_error(T_tool_cam_for_pipeline(injected, data), result.T_tool_cam_true)
+    t_mm, r_deg = pose_error(T_tool_cam_for_pipeline(injected.calibration, data), result.T_tool_cam_true)
     assert t_mm == pytest.approx(2.0, abs=1e-9) and r_deg == pytest.approx(1.0, abs=1e-9)
 
 

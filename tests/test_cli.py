@@ -8,6 +8,7 @@ import pytest
 import yaml
 
 from scanbot.cli import main
+from scripts.diff_results import differences
 from tests.conftest import REPO, TINY
 
 
@@ -120,21 +121,15 @@ def test_output_directory_with_other_files_is_refused(tmp_path, capsys):
 
 def test_negative_seed_is_refused(tmp_path, capsys):
     code, text = run_cli([write_scenario(tmp_path, TINY), "--out", tmp_path / "o", "--seed", "-1"], capsys)
-    assert code == 2 and "non-negative integer" in text
+    assert code == 2 and "--seed: 'seed' must be at least 0, got -1" in text
 
 
 SMALL_RUN = tiny_with(
     camera={"width": 320, "height": 240, "fx": 285.15, "fy": 285.15},
     calibration={"poses": 6},
     trajectory={"frames": 6, "keyframes": 6},
-    estimation={
-        "line2d": {
-            "subdivisions": 1,
-            "inplane_step_deg": 20.0,
-            "similarity_threshold": 70.0,
-            "ransac_min_inliers": 2,
-        }
-    },
+    estimators={"line2d": {"subdivisions": 1, "inplane_step_deg": 20.0, "similarity_threshold": 70.0}},
+    fusion={"ransac": {"min_inliers": 2}},
 )
 
 
@@ -244,8 +239,30 @@ def test_run_end_to_end(tmp_path, capsys, monkeypatch):
     assert results["estimators"]["ppf"]["multi"]["success"]
     assert "ppf       multi" in text and "line2d    multi" in text
     line2d = results["estimators"]["line2d"]["multi"]
-    assert {"ransac_inliers", "frames", "match_time_per_frame_s", "templates"} <= set(line2d)
+    # LINE-2D's multi view is its RANSAC fusion, computed once: the same entry as fusion.ransac
+    assert {"frames", "views", "views_with_estimates", "templates"} <= set(line2d)
+    assert line2d["T_base_obj"] == results["estimators"]["line2d"]["fusion"]["ransac"]["T_base_obj"]
+    assert line2d["frames"] == line2d["details"]["frames"] and line2d["details"]["ransac_inliers"] >= 2
+    assert results["handeye"]["source"] == "calibration/handeye.json (computed)"  # no machine path
     verify_rrd(tmp_path / "run.rrd")
+
+    # the same command again into the same --out: the caches that match are reused, results replaced
+    code = main(["run", str(scenario), "--out", str(out), "--rerun", str(tmp_path / "run.rrd"), "--quiet"])
+    notes = capsys.readouterr().err
+    assert code == 0, notes
+    assert "reusing the scan" in notes and "calibration/handeye.json (reused)" in notes
+    again = json.loads((out / "results.json").read_text())
+    assert differences(results, again, ignore=frozenset({"handeye.source"})) == []
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
+    # a new --out takes the calibration from the user cache
+    assert (
+        main(["run", str(scenario), "--out", str(tmp_path / "run2"), "--estimators", "pca", "--quiet"]) == 0
+    )
+    assert "calibration/handeye.json (from the user cache)" in capsys.readouterr().err
+    # another scenario into the same --out replaces the stale scan and results
+    code = main(["run", str(scenario), "--out", str(out), "--estimators", "pca", "--seed", "5", "--quiet"])
+    assert code == 0 and "was made with other settings: scanned again" in capsys.readouterr().err
+    assert json.loads((out / "results.json").read_text())["seed"] == 5
 
 
 def test_run_unknown_estimator_lists_the_known_ones(tmp_path, capsys):

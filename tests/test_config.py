@@ -1,6 +1,7 @@
 import pytest
+import yaml
 
-from scanbot.config import Scenario, load_scenario, scenario_from_dict
+from scanbot.config import Scenario, leaf_keys, load_scenario, parse_setting, scenario_from_dict, with_setting
 from scanbot.errors import ConfigError
 from tests.conftest import REPO
 
@@ -35,15 +36,106 @@ def test_seed_override(tmp_path):
     [
         ({"objects": []}, "'objects' must not be empty"),
         ({"noise": {"depth": {"axial": 1}}}, "'noise.depth.axial' must be true or false"),
-        ({"objects": [{"rgb": [2, 0, 0]}]}, "'objects[0].rgb' must be within [0, 1]"),
-        ({"trajectory": {"type": "spiral"}}, "'trajectory.type' must be 'arc'"),
+        (
+            {"objects": [{"rgb": [2, 0, 0]}]},
+            "'objects[0].rgb' must all be within [0, 1], got [2.0, 0.0, 0.0]",
+        ),
+        ({"trajectory": {"type": "spiral"}}, "'trajectory.type' must be one of 'arc', got 'spiral'"),
         ({"camera": {"cx": 10.0}}, "'camera.cx' must be null or"),
         ({"trajectory": {"frames": 500}}, "cannot be captured"),
         ({"camera": "wide"}, "'camera' must be a mapping"),
-        ({"seed": -3}, "non-negative integer"),
+        ({"seed": -3}, "'seed' must be at least 0, got -3"),
     ],
 )
 def test_invalid_values_name_the_key(data, message):
     with pytest.raises(ConfigError) as info:
         scenario_from_dict(data, source="test.yaml")
     assert message in str(info.value)
+
+
+def test_scanbot_config_prints_every_key_and_loads_back_unchanged(tmp_path, capsys):
+    from scanbot.cli import main
+
+    path = tmp_path / "s.yaml"
+    path.write_text("objects:\n  - model: pvc_valve\nestimators:\n  ppf:\n    angle_bins: 24\n")
+    assert main(["config", str(path), "--set", "fusion.ransac.min_inliers=4", "--seed", "7"]) == 0
+    text = capsys.readouterr().out
+    data = yaml.safe_load(text)
+    resolved = load_scenario(path, seed=7, settings=["fusion.ransac.min_inliers=4"])
+    assert scenario_from_dict(data) == resolved
+    assert leaf_keys(data) == leaf_keys(Scenario().to_dict())  # every key, defaults included
+    assert data["estimators"]["ppf"]["angle_bins"] == 24 and data["fusion"]["ransac"]["min_inliers"] == 4
+    dumped = tmp_path / "resolved.yaml"
+    dumped.write_text(text)
+    assert load_scenario(dumped) == resolved  # the printed file is a scenario of its own
+
+
+BAD_SETTINGS = [
+    (
+        "noise.depth.axial_scal=2",
+        "unknown key 'noise.depth.axial_scal' (did you mean 'noise.depth.axial_scale'?)",
+    ),
+    (
+        "estimators.ppf.bins=3",
+        "unknown key 'estimators.ppf.bins'; valid keys in estimators.ppf: sampling_fraction",
+    ),
+    ("objects.3.model=pvc_tee", "'objects' has 1 entries, so '3' is no index into it"),
+    ("encoders.latency_s=nan", "'encoders.latency_s' must be a finite number, got nan"),
+    (
+        "camera.T_tool_cam.translation_m=[0, inf, 0]",
+        "'camera.T_tool_cam.translation_m[1]' must be a finite number",
+    ),
+    ("estimators.ppf.angle_bins=many", "'estimators.ppf.angle_bins' must be an integer, got 'many'"),
+    ("fusion.particle.particles=2.5", "'fusion.particle.particles' must be an integer, got 2.5"),
+    ("encoders.latency_s=-0.01", "'encoders.latency_s' must be >= 0, got -0.01"),
+    (
+        "fusion.ransac.rotation_threshold_deg=200",
+        "'fusion.ransac.rotation_threshold_deg' must be within (0, 180]",
+    ),
+    (
+        "fusion.particle.from_observations=400",
+        "'fusion.particle.from_observations' (400) must be below 'particles'",
+    ),
+    ("estimation.estimators=[pca, sift]", "'estimation.estimators' names unknown estimators sift"),
+    ("latency_s", "must look like KEY=VALUE"),
+]
+
+
+@pytest.mark.parametrize(("setting", "message"), BAD_SETTINGS, ids=[s.split("=")[0] for s, _ in BAD_SETTINGS])
+@pytest.mark.parametrize("command", ["scan", "calibrate", "reconstruct", "run", "config"])
+def test_bad_set_exits_2_naming_the_key_before_any_work(tmp_path, capsys, command, setting, message):
+    from scanbot.cli import main
+
+    out = tmp_path / "out"
+    args = [command, str(REPO / "scenes" / "default.yaml"), "--set", setting]
+    if command != "config":
+        args += ["--out", str(out)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert f"--set {setting}" in err or "KEY=VALUE" in err
+    assert not out.exists()
+
+
+def test_compare_takes_set_too(tmp_path, capsys):
+    from scanbot.cli import main
+
+    args = ["compare", str(REPO / "scenes" / "default.yaml"), "--trials", "1", "--out", str(tmp_path / "e")]
+    assert main([*args, "--set", "estimators.pca.flips=some"]) == 2
+    assert "'estimators.pca.flips' must be one of 'all', 'undetermined', 'none'" in capsys.readouterr().err
+    assert not (tmp_path / "e").exists()
+
+
+def test_set_replaces_a_whole_section_and_keeps_the_rest():
+    s = with_setting(Scenario(), "camera.T_tool_cam", {"translation_m": [0.0, -0.06, 0.03]})
+    assert s.camera.T_tool_cam.translation_m == (0.0, -0.06, 0.03) and s.camera.T_tool_cam.rpy_deg == (
+        0.0,
+        0.0,
+        0.0,
+    )
+    assert s.camera.fx == Scenario().camera.fx
+    assert with_setting(Scenario(), "objects[0].model", "pvc_valve").target.model == "pvc_valve"
+    assert parse_setting("estimators.line2d.distances_m=[0.4, 0.5]") == (
+        "estimators.line2d.distances_m",
+        [0.4, 0.5],
+    )

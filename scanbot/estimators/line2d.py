@@ -1,252 +1,28 @@
-"""LINE-2D template matching (Hinterstoisser et al., PAMI 2012; cv2.linemod.getDefaultLINE,
-colour gradients) with 6-DoF pose recovery from the matched template and the frame's depth.
-
-Template library: the model is rendered alone (MuJoCo offscreen, the scan's camera model) from
-viewpoints spread evenly over the upper view sphere (icosphere vertices, as Hinterstoisser
-samples), at the configured distances; each view is turned in the image plane in steps (turning
-the image about the principal point is exactly a turn of the camera about its optical axis).
-Every template stores its object rotation, distance, the pixel of the object origin relative to
-the template's box, the depth offset from the visible surface to the origin, and its mask.
+"""LINE-2D pose estimation per frame (Hinterstoisser et al., PAMI 2012), with 6-DoF pose recovery
+from the matched template (line2d_library.py) and the frame's depth.
 
 Per frame: match, then for the best matches: rotation from the template (corrected for the
 object's position off the optical axis), translation from the match's 2D position and the
-frame's depth under the template mask; optionally ICP on the frame's depth.
-
-The library is cached on disk, keyed by the model file's hash, the camera and the sampling
-parameters; a stale or corrupt cache is rebuilt, never used.
+frame's depth under the template mask; optionally ICP on the frame's segmented cloud. Scores are
+the similarities / 100. The multi-view estimate is the RANSAC fusion of every frame's estimates
+(the paper's §2.2): ``multi_view = "ransac"``.
+Parameters: the scenario's ``estimators.line2d`` (scanbot.config.Line2DSpec).
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
-import os
-import shutil
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass
-from pathlib import Path
 
-import cv2
-import mujoco
 import numpy as np
-import trimesh
-from tqdm import tqdm
 
 from scanbot.config import Line2DSpec
 from scanbot.estimators.base import Estimate, Estimator, register
-from scanbot.estimators.ppf import cache_dir
-from scanbot.geometry.camera import Intrinsics, convert_camera_axes
-from scanbot.geometry.se3 import inv_T, look_at, make_T, quat_wxyz_from_R, rpy_to_R
-from scanbot.models import ModelInfo, load_mesh
-from scanbot.sim.camera import RGBDRenderer
-from scanbot.sim.world import World
-
-CLASS_ID = "object"
-LIBRARY_FORMAT = "line2d/1"
-
-
-def view_directions(subdivisions: int, min_elevation_deg: float) -> np.ndarray:
-    """Unit vectors (V, 3) from the object toward the camera: icosphere vertices at least
-    ``min_elevation_deg`` above the horizontal."""
-    v = trimesh.creation.icosphere(subdivisions=subdivisions).vertices
-    v = v / np.linalg.norm(v, axis=1, keepdims=True)
-    return v[np.degrees(np.arcsin(np.clip(v[:, 2], -1, 1))) >= min_elevation_deg - 1e-9]
-
-
-def _template_world(info: ModelInfo, intr: Intrinsics) -> World:
-    """The model alone at the origin, lit by the camera's headlight, seen by a mocap camera."""
-    spec = mujoco.MjSpec()
-    spec.visual.global_.offwidth = max(intr.width, 640)
-    spec.visual.global_.offheight = max(intr.height, 480)
-    spec.visual.headlight.ambient = [0.3, 0.3, 0.3]
-    spec.visual.headlight.diffuse = [0.6, 0.6, 0.6]
-    mesh = load_mesh(info)
-    m = spec.add_mesh(name="model")
-    m.uservert = np.asarray(mesh.vertices).flatten().tolist()
-    m.userface = np.asarray(mesh.faces, dtype=np.int32).flatten().tolist()
-    spec.worldbody.add_geom(
-        name="model", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="model", rgba=[0.88, 0.88, 0.85, 1]
-    )
-    rig = spec.worldbody.add_body(name="rig", mocap=True)
-    rig.add_camera(name="cam", fovy=intr.fovy_deg)
-    model = spec.compile()
-    model.vis.map.znear = 0.02 / model.stat.extent
-    model.vis.map.zfar = 10.0 / model.stat.extent
-    geom_instance = np.ones(model.ngeom, dtype=np.uint16)
-    return World(model, intr, np.eye(4), [], np.zeros(0, int), np.zeros(0, int), 0, -1, geom_instance)
-
-
-@dataclass
-class TemplateLibrary:
-    detector: cv2.linemod.Detector
-    R_cam_obj: np.ndarray  # (N, 3, 3) object rotation in the template camera
-    distance_m: np.ndarray  # (N,)
-    origin_px: np.ndarray  # (N, 2) object origin's pixel relative to the template box
-    depth_offset_m: np.ndarray  # (N,) origin depth minus the median depth of the visible surface
-    boxes: np.ndarray  # (N, 4) x, y, w, h of the template in its source image
-    masks: list[np.ndarray]  # (h, w) bool per template
-    build_s: float = 0.0
-    from_cache: bool = False
-
-    def __len__(self) -> int:
-        return len(self.distance_m)
-
-
-def _params_digest(info: ModelInfo, intr: Intrinsics, spec: Line2DSpec, distances: tuple[float, ...]) -> str:
-    blob = {
-        "model": info.file_hash(),
-        "camera": intr.to_dict(),
-        "views": [spec.subdivisions, spec.min_elevation_deg, spec.inplane_step_deg, list(distances)],
-        "format": LIBRARY_FORMAT,
-        "opencv": cv2.__version__,
-    }
-    return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()[:16]
-
-
-def build_library(
-    info: ModelInfo,
-    intr: Intrinsics,
-    spec: Line2DSpec,
-    distances: tuple[float, ...],
-    *,
-    progress: bool = True,
-) -> TemplateLibrary:
-    t0 = time.perf_counter()
-    world = _template_world(info, intr)
-    data = mujoco.MjData(world.model)
-    renderer = RGBDRenderer(world)
-    detector = cv2.linemod.getDefaultLINE()
-    R_list, d_list, origin_list, off_list, boxes, masks = [], [], [], [], [], []
-    angles = np.arange(0.0, 360.0, spec.inplane_step_deg)
-    views = [(v, d) for d in distances for v in view_directions(spec.subdivisions, spec.min_elevation_deg)]
-    centre = (intr.cx, intr.cy)
-    try:
-        for v, d in tqdm(views, desc=f"templates {info.name}", unit="view", disable=not progress):
-            up = (1.0, 0.0, 0.0) if abs(v[2]) > 0.999 else (0.0, 0.0, 1.0)
-            T_obj_cam = look_at(d * v, np.zeros(3), up=up)
-            T_mj = convert_camera_axes(T_obj_cam)
-            data.mocap_pos[0] = T_mj[:3, 3]
-            data.mocap_quat[0] = quat_wxyz_from_R(T_mj[:3, :3])
-            mujoco.mj_forward(world.model, data)
-            rgb, depth, mask = renderer.render(data)
-            R0 = inv_T(T_obj_cam)[:3, :3]
-            for a in angles:
-                M = cv2.getRotationMatrix2D(centre, float(a), 1.0)
-                size = (intr.width, intr.height)
-                rgb_a = cv2.warpAffine(rgb, M, size, flags=cv2.INTER_LINEAR)
-                mask_a = cv2.warpAffine((mask > 0).astype(np.uint8) * 255, M, size, flags=cv2.INTER_NEAREST)
-                depth_a = cv2.warpAffine(depth, M, size, flags=cv2.INTER_NEAREST)
-                tid, box = detector.addTemplate([rgb_a[..., ::-1].copy()], CLASS_ID, mask_a)
-                if tid < 0:
-                    continue
-                x, y, w, h = (int(b) for b in box)
-                surface = depth_a[(mask_a > 0) & (depth_a > 0)]
-                # image turned by a (counter-clockwise) = camera turned by -a about its optical axis
-                R_list.append(rpy_to_R(np.array([0.0, 0.0, -np.radians(a)])) @ R0)
-                d_list.append(d)
-                origin_list.append((centre[0] - x, centre[1] - y))
-                off_list.append(d - float(np.median(surface)))
-                boxes.append((x, y, w, h))
-                masks.append(mask_a[y : y + h, x : x + w] > 0)
-    finally:
-        renderer.close()
-    return TemplateLibrary(
-        detector,
-        np.array(R_list),
-        np.array(d_list),
-        np.array(origin_list, dtype=float),
-        np.array(off_list),
-        np.array(boxes, dtype=int),
-        masks,
-        build_s=time.perf_counter() - t0,
-    )
-
-
-@contextmanager
-def _working_directory(folder: Path):
-    cwd = os.getcwd()
-    os.chdir(folder)
-    try:
-        yield
-    finally:
-        os.chdir(cwd)
-
-
-def _save(lib: TemplateLibrary, folder: Path, digest: str) -> None:
-    tmp = folder.with_name(f".{folder.name}.tmp-{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    with _working_directory(tmp):  # linemod reads and writes class files relative to it
-        lib.detector.writeClasses("templates_%s.yml.gz")
-    packed = [np.packbits(m.ravel()) for m in lib.masks]
-    np.savez_compressed(
-        tmp / "meta.npz",
-        digest=digest,
-        R_cam_obj=lib.R_cam_obj,
-        distance_m=lib.distance_m,
-        origin_px=lib.origin_px,
-        depth_offset_m=lib.depth_offset_m,
-        boxes=lib.boxes,
-        mask_bits=np.concatenate(packed) if packed else np.zeros(0, np.uint8),
-        mask_lengths=np.array([len(p) for p in packed]),
-        build_s=lib.build_s,
-    )
-    shutil.rmtree(folder, ignore_errors=True)
-    os.replace(tmp, folder)
-
-
-def _load(folder: Path, digest: str) -> TemplateLibrary | None:
-    try:
-        with np.load(folder / "meta.npz") as z:
-            if str(z["digest"]) != digest:
-                return None
-            boxes = z["boxes"]
-            bits, lengths = z["mask_bits"], z["mask_lengths"]
-            starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-            masks = [
-                np.unpackbits(bits[s : s + n])[: w * h].reshape(h, w).astype(bool)
-                for s, n, (_, _, w, h) in zip(starts, lengths, boxes, strict=True)
-            ]
-            lib = TemplateLibrary(
-                cv2.linemod.getDefaultLINE(),
-                z["R_cam_obj"],
-                z["distance_m"],
-                z["origin_px"],
-                z["depth_offset_m"],
-                boxes,
-                masks,
-                build_s=float(z["build_s"]),
-                from_cache=True,
-            )
-        with _working_directory(folder):
-            lib.detector.readClasses([CLASS_ID], "templates_%s.yml.gz")
-        if lib.detector.numTemplates() != len(lib):
-            return None
-        return lib
-    except (OSError, ValueError, KeyError, cv2.error):
-        return None
-
-
-def load_or_build_library(
-    info: ModelInfo,
-    intr: Intrinsics,
-    spec: Line2DSpec,
-    distances: tuple[float, ...],
-    *,
-    progress: bool = True,
-) -> TemplateLibrary:
-    """The cached library for this model file, camera and sampling, else built (with a
-    progress bar) and stored; a stale or corrupt cache is rebuilt."""
-    digest = _params_digest(info, intr, spec, distances)
-    folder = cache_dir() / "line2d" / f"{info.name}-{digest}"
-    if folder.is_dir():
-        lib = _load(folder, digest)
-        if lib is not None:
-            return lib
-    lib = build_library(info, intr, spec, distances, progress=progress)
-    _save(lib, folder, digest)
-    return lib
+from scanbot.estimators.line2d_library import CLASS_ID, TemplateLibrary, load_or_build_library
+from scanbot.estimators.refine import select_and_polish
+from scanbot.geometry.camera import Intrinsics
+from scanbot.geometry.se3 import make_T
+from scanbot.perception.views import View
 
 
 def _ray_rotation(ray: np.ndarray) -> np.ndarray:
@@ -302,32 +78,39 @@ def match_frame(
 
 @register
 class Line2DEstimator(Estimator):
-    """Image-based: ``estimate_frame`` works on one RGB-D frame; the pipeline fuses frames with
-    RANSAC (scanbot.fusion.ransac)."""
-
     name = "line2d"
-    kind = "image"
+    spec_class = Line2DSpec
+    views = "frames"
+    multi_view = "ransac"
 
-    def __init__(self, spec: Line2DSpec | None = None) -> None:
-        self.spec = spec or Line2DSpec()
-
-    def _estimate(self, observation, model) -> Estimate:  # pragma: no cover - image estimator
-        raise TypeError("line2d estimates from images: use estimate_frame")
-
-    def estimate_frame(
-        self,
-        lib: TemplateLibrary,
-        rgb: np.ndarray,
-        depth_m: np.ndarray,
-        intr: Intrinsics,
-        T_base_cam: np.ndarray,
-    ) -> tuple[Estimate, list[FrameMatch]]:
-        t0 = time.perf_counter()
-        matches = match_frame(lib, rgb, depth_m, intr, self.spec)
-        candidates = [(T_base_cam @ m.T_cam_obj, m.similarity) for m in matches]
-        reason = (
-            None
-            if candidates
-            else f"no template matched above {self.spec.similarity_threshold:.0f} % similarity"
+    def __init__(self, spec: Line2DSpec, *, model, context) -> None:
+        super().__init__(spec, model=model, context=context)
+        distances = tuple(spec.distances_m or (context.standoff_m,))
+        self.library = load_or_build_library(
+            model.info, context.intrinsics, spec, distances, progress=context.progress
         )
-        return Estimate(candidates, time.perf_counter() - t0, reason), matches
+
+    def estimate_view(self, view: View) -> Estimate:
+        t0 = time.perf_counter()
+        spec = self.spec
+        matches = match_frame(self.library, view.rgb, view.depth_m, view.intrinsics, spec)
+        trace = {
+            "boxes_xywh": [
+                [m.x, m.y, *(int(v) for v in self.library.boxes[m.template][2:])] for m in matches
+            ],
+            "labels": [f"{m.similarity:.1f} %" for m in matches],
+        }
+        candidates = [(view.T_base_cam @ m.T_cam_obj, m.similarity / 100.0) for m in matches]
+        if not candidates:
+            reason = f"no template matched above {spec.similarity_threshold:.0f} % similarity"
+            return Estimate([], time.perf_counter() - t0, reason, trace=trace)
+        if spec.icp.enabled and view.cloud is not None:
+            cloud = view.cloud
+            refined = select_and_polish(
+                [T for T, _ in candidates], cloud.points_base, cloud.normals_base, self.model, spec.icp
+            )
+            candidates = [(T, s) for (T, _, _), (_, s) in zip(refined, candidates, strict=False)]
+        return Estimate(candidates, time.perf_counter() - t0, trace=trace)
+
+    def entry_extras(self) -> dict:
+        return {"templates": len(self.library), "template_build_s": self.library.build_s}

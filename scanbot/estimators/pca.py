@@ -13,15 +13,18 @@ partial view can determine a sign wrongly (its extreme points are not the model'
 estimator also tries the three half turns of the PCA frame (``flips="all"``; "undetermined" tries
 only those of undetermined axes, "none" the Table 1 pose alone), refines every candidate by
 coarse-to-fine ICP, and ranks them by ICP fitness. The Table 1 pose is always the first candidate.
+Parameters: the scenario's ``estimators.pca`` (scanbot.config.PCASpec).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from scanbot.estimators.base import Estimate, Estimator, ModelCloud, Observation, register
+from scanbot.config import PCASpec
+from scanbot.estimators.base import Estimate, Estimator, register
 from scanbot.estimators.refine import select_and_polish
 from scanbot.geometry.se3 import inv_T, make_T
+from scanbot.perception.views import ObjectCloud
 
 UNDETERMINED = -1
 
@@ -81,32 +84,19 @@ def pca_frame(points: np.ndarray, tolerance: float) -> tuple[np.ndarray, tuple]:
 @register
 class PCAEstimator(Estimator):
     name = "pca"
+    spec_class = PCASpec
     min_points = 30
 
-    def __init__(
-        self,
-        *,
-        sign_tolerance: float = 0.02,
-        icp: bool = True,
-        icp_distance_fractions: tuple[float, ...] = (0.15, 0.03),
-        flips: str = "all",
-    ) -> None:
-        if flips not in ("all", "undetermined", "none"):
-            raise ValueError("flips must be 'all', 'undetermined' or 'none'")
-        self.sign_tolerance = sign_tolerance
-        self.icp = icp
-        self.icp_distance_fractions = icp_distance_fractions
-        self.flips = flips
-
-    def _estimate(self, observation: Observation, model: ModelCloud) -> Estimate:
-        T_base_scene, scene_signs = pca_frame(observation.points_base, self.sign_tolerance)
-        T_obj_model, model_signs = pca_frame(model.points, self.sign_tolerance)
+    def _estimate_cloud(self, cloud: ObjectCloud) -> Estimate:
+        spec, model = self.spec, self.model
+        T_base_scene, scene_signs = pca_frame(cloud.points_base, spec.sign_tolerance)
+        T_obj_model, model_signs = pca_frame(model.points, spec.sign_tolerance)
         undetermined = [
             isinstance(a, int) or isinstance(b, int) for a, b in zip(scene_signs, model_signs, strict=True)
         ]
         coarse = [T_base_scene @ inv_T(T_obj_model)]
         axes = {"all": [0, 1, 2], "undetermined": [i for i, u in enumerate(undetermined) if u], "none": []}
-        for axis in axes[self.flips]:
+        for axis in axes[spec.flips]:
             flip = np.diag([-1.0, -1.0, -1.0, 1.0])
             flip[axis, axis] = 1.0  # a half turn about ``axis`` flips the other two
             coarse.append(T_base_scene @ flip @ inv_T(T_obj_model))
@@ -115,18 +105,10 @@ class PCAEstimator(Estimator):
             "model_axes_undetermined": [isinstance(s, int) for s in model_signs],
             "T_base_obj_coarse": coarse[0].tolist(),
         }
-        if not self.icp:
-            return Estimate([(T, 1.0) for T in coarse], 0.0, details=details)
-        d = model.info.diameter_m
-        refined = select_and_polish(
-            coarse,
-            observation.points_base,
-            observation.normals_base,
-            model,
-            coarse_m=tuple(f * d for f in self.icp_distance_fractions),
-            fine_m=0.02 * d,
-        )
+        if not spec.icp.enabled:
+            return Estimate([(T, 1.0) for T in coarse], details=details)
+        refined = select_and_polish(coarse, cloud.points_base, cloud.normals_base, model, spec.icp)
         details.update(
             icp_fitness=refined[0][1], icp_rmse_mm=refined[0][2] * 1000, candidates_tried=len(refined)
         )
-        return Estimate([(T, f) for T, f, _ in refined], 0.0, details=details)
+        return Estimate([(T, f) for T, f, _ in refined], details=details)

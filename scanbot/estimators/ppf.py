@@ -12,43 +12,27 @@ and the best clusters are refined by ICP.
 Normals are oriented as the paper does it (its Fig. 3): away from the cloud's mean, for the model
 and the scene alike, so that corresponding normals agree.
 
-The table is cached on disk, keyed by the model file's hash and the parameters.
+The table is cached on disk, keyed by the model file's hash and the parameters it depends on.
+Parameters: the scenario's ``estimators.ppf`` (scanbot.config.PPFSpec).
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
-import os
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import open3d as o3d
 
-from scanbot.estimators.base import Estimate, Estimator, ModelCloud, Observation, register
+from scanbot.config import PPFSpec
+from scanbot.estimators.base import Estimate, Estimator, ModelCloud, register
 from scanbot.estimators.refine import select_and_polish
-from scanbot.geometry.se3 import make_T, rotation_distance
+from scanbot.geometry.se3 import make_T, project_to_so3, rotation_distance
+from scanbot.io import atomic_path, cache_dir, digest
+from scanbot.perception.views import ObjectCloud
 
 TWO_PI = 2 * np.pi
-
-
-def cache_dir() -> Path:
-    """$SCANBOT_CACHE_DIR, else ~/.cache/scanbot."""
-    return Path(os.environ.get("SCANBOT_CACHE_DIR", Path.home() / ".cache" / "scanbot"))
-
-
-@dataclass(frozen=True)
-class PPFParams:
-    sampling_fraction: float = 0.05  # distance step and sampling, relative to the diameter (Drost)
-    angle_bins: int = 30  # feature angles: 6 degrees each over [0, pi]
-    alpha_bins: int = 30  # voting angle: 12 degrees each
-    reference_stride: int = 5  # every n-th scene point is a reference point (Drost: 1/5)
-    max_entries_per_key: int = 48  # frequent features (pipes are mostly cylinder) keep an even subset
-    cluster_translation_fraction: float = 0.1  # of the diameter
-    cluster_rotation_deg: float = 15.0
-    refine_clusters: int = 4  # the best clusters refined by ICP
-    icp_distance_fraction: float = 0.05  # ICP correspondence distance, of the diameter
+TABLE_FORMAT = "ppf/2"
 
 
 def orient_from_mean(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -108,7 +92,7 @@ def pair_alpha(R_ref: np.ndarray, p_ref: np.ndarray, p_other: np.ndarray) -> np.
 
 @dataclass
 class PPFModel:
-    params: PPFParams
+    params: PPFSpec
     points: np.ndarray  # subsampled model points (M, 3)
     normals: np.ndarray
     R_align: np.ndarray  # (M, 3, 3)
@@ -119,7 +103,7 @@ class PPFModel:
     max_dist: float
 
 
-def train(model: ModelCloud, params: PPFParams) -> PPFModel:
+def train(model: ModelCloud, params: PPFSpec) -> PPFModel:
     """Build the global model description (all ordered pairs of subsampled model points)."""
     step = params.sampling_fraction * model.info.diameter_m
     points, normals = subsample(model.points, model.normals, step)
@@ -150,21 +134,19 @@ def train(model: ModelCloud, params: PPFParams) -> PPFModel:
     )
 
 
-def _cache_path(model: ModelCloud, params: PPFParams) -> tuple[Path, str]:
-    digest = hashlib.sha256(
-        (model.info.file_hash() + json.dumps(asdict(params), sort_keys=True) + "ppf/1").encode()
-    ).hexdigest()[:16]
-    return cache_dir() / "ppf" / f"{model.info.name}-{digest}.npz", digest
+def _cache_path(model: ModelCloud, params: PPFSpec) -> tuple[Path, str]:
+    key = digest({"model": model.info.file_hash(), "table": params.table_key(), "format": TABLE_FORMAT})
+    return cache_dir() / "ppf" / f"{model.info.name}-{key}.npz", key
 
 
-def load_or_train(model: ModelCloud, params: PPFParams) -> tuple[PPFModel, bool]:
+def load_or_train(model: ModelCloud, params: PPFSpec) -> tuple[PPFModel, bool]:
     """The cached table for this model file and parameters, else a freshly trained (and stored)
     one. A stale or corrupt file is rebuilt, never used. Returns (model, came_from_cache)."""
-    path, digest = _cache_path(model, params)
+    path, key = _cache_path(model, params)
     if path.is_file():
         try:
             with np.load(path) as z:
-                if str(z["digest"]) == digest:
+                if str(z["digest"]) == key:
                     return PPFModel(
                         params=params,
                         points=z["points"],
@@ -179,21 +161,19 @@ def load_or_train(model: ModelCloud, params: PPFParams) -> tuple[PPFModel, bool]
         except (OSError, ValueError, KeyError):
             pass  # corrupt: rebuild below
     ppf = train(model, params)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.npz")
-    np.savez(
-        tmp,
-        digest=digest,
-        points=ppf.points,
-        normals=ppf.normals,
-        R_align=ppf.R_align,
-        keys=ppf.keys,
-        ref=ppf.ref,
-        alpha=ppf.alpha,
-        dist_step=ppf.dist_step,
-        max_dist=ppf.max_dist,
-    )
-    os.replace(tmp, path)
+    with atomic_path(path, suffix=".npz") as tmp:
+        np.savez(
+            tmp,
+            digest=key,
+            points=ppf.points,
+            normals=ppf.normals,
+            R_align=ppf.R_align,
+            keys=ppf.keys,
+            ref=ppf.ref,
+            alpha=ppf.alpha,
+            dist_step=ppf.dist_step,
+            max_dist=ppf.max_dist,
+        )
     return ppf, False
 
 
@@ -270,24 +250,20 @@ def cluster_poses(
         w = np.array([v for _, v in members])
         t = np.average([T[:3, 3] for T, _ in members], axis=0, weights=w)
         M = np.einsum("k,kij->ij", w, np.array([T[:3, :3] for T, _ in members]))
-        U, _, Vt = np.linalg.svd(M)
-        R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-        out.append((make_T(R, t), float(w.sum())))
+        out.append((make_T(project_to_so3(M), t), float(w.sum())))
     return sorted(out, key=lambda x: -x[1])
 
 
 @register
 class PPFEstimator(Estimator):
     name = "ppf"
+    spec_class = PPFSpec
     min_points = 30
 
-    def __init__(self, params: PPFParams | None = None, *, icp: bool = True) -> None:
-        self.params = params or PPFParams()
-        self.icp = icp
-
-    def _estimate(self, observation: Observation, model: ModelCloud) -> Estimate:
-        ppf, cached = load_or_train(model, self.params)
-        points, normals = subsample(observation.points_base, observation.normals_base, ppf.dist_step)
+    def _estimate_cloud(self, cloud: ObjectCloud) -> Estimate:
+        spec, model = self.spec, self.model
+        ppf, cached = load_or_train(model, spec)
+        points, normals = subsample(cloud.points_base, cloud.normals_base, ppf.dist_step)
         if len(points) < 6:
             return Estimate(
                 [], 0.0, f"{len(points)} points after {ppf.dist_step * 1000:.1f} mm subsampling, PPF needs 6"
@@ -298,8 +274,8 @@ class PPFEstimator(Estimator):
             return Estimate([], 0.0, "no scene point pair matched the model's features")
         clusters = cluster_poses(
             poses,
-            translation_m=self.params.cluster_translation_fraction * model.info.diameter_m,
-            rotation_rad=np.radians(self.params.cluster_rotation_deg),
+            translation_m=spec.cluster_translation_fraction * model.info.diameter_m,
+            rotation_rad=np.radians(spec.cluster_rotation_deg),
         )
         details = {
             "model_points": len(ppf.points),
@@ -308,17 +284,13 @@ class PPFEstimator(Estimator):
             "clusters": len(clusters),
             "top_votes": clusters[0][1],
         }
-        if not self.icp:
-            return Estimate(clusters[: self.params.refine_clusters], 0.0, details=details)
-        d = model.info.diameter_m
+        best = clusters[: spec.refine_clusters]
+        if not spec.icp.enabled:  # scores: each cluster's share of all votes
+            total = sum(v for _, v in clusters)
+            return Estimate([(T, v / total) for T, v in best], details=details)
         refined = select_and_polish(
-            [T for T, _ in clusters[: self.params.refine_clusters]],
-            observation.points_base,
-            observation.normals_base,
-            model,
-            coarse_m=(self.params.icp_distance_fraction * d,),
-            fine_m=0.02 * d,
+            [T for T, _ in best], cloud.points_base, cloud.normals_base, model, spec.icp
         )
         details["icp_fitness"] = refined[0][1]
         details["icp_rmse_mm"] = refined[0][2] * 1000
-        return Estimate([(T, f) for T, f, _ in refined], 0.0, details=details)
+        return Estimate([(T, f) for T, f, _ in refined], details=details)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from scanbot.config import IcpSpec
 from scanbot.estimators.base import ModelCloud
 from scanbot.geometry.se3 import inv_T, make_T, so3_exp
 
@@ -113,14 +114,16 @@ def select_and_polish(
     points_base: np.ndarray,
     normals_base: np.ndarray,
     model: ModelCloud,
+    icp: IcpSpec,
     *,
-    coarse_m: tuple[float, ...],
-    fine_m: float,
     good_fitness: float | None = None,
 ) -> list[tuple[np.ndarray, float, float]]:
-    """Refine each candidate with a quick coarse-to-fine ICP on a 200-point subset, rank them by
-    fitness (then residual), and polish the winner with a fine ICP on up to 2000 points.
-    With ``good_fitness``, stop trying candidates once one fits that well. Best first."""
+    """Refine each candidate with a quick coarse-to-fine ICP on ``icp.quick_points`` points, rank
+    them by fitness (then residual), and polish the winner with a fine ICP on up to
+    ``icp.fine_points``. With ``good_fitness``, stop trying candidates once one fits that well.
+    Returns (T_base_obj, fitness, rmse_m) per candidate, best first."""
+    d = model.info.diameter_m
+    common = {"inlier_ratio": icp.inlier_ratio, "max_normal_angle_deg": icp.max_normal_angle_deg}
     quick = []
     for T in candidates:
         quick.append(
@@ -129,9 +132,10 @@ def select_and_polish(
                 points_base,
                 normals_base,
                 model,
-                max_correspondence_m=coarse_m,
-                max_points=200,
-                iterations=15,
+                max_correspondence_m=tuple(f * d for f in icp.coarse_fractions),
+                max_points=icp.quick_points,
+                iterations=icp.quick_iterations,
+                **common,
             )
         )
         if good_fitness is not None and quick[-1][1] >= good_fitness:
@@ -142,8 +146,9 @@ def select_and_polish(
         points_base,
         normals_base,
         model,
-        max_correspondence_m=fine_m,
-        max_points=2000,
-        iterations=15,
+        max_correspondence_m=icp.fine_fraction * d,
+        max_points=icp.fine_points,
+        iterations=icp.fine_iterations,
+        **common,
     )
     return [best, *quick[1:]]

@@ -4,15 +4,20 @@ Each view carries its candidate poses T_base_obj with scores in [0, 1], its fram
 camera pose T_base_cam (from the encoders). A strategy returns a fused pose with a confidence, or
 "no estimate" with the reason. Shared rules: no view with an estimate gives no estimate; a single
 such view degrades to its best estimate, and says so; NaN or non-rigid poses are rejected.
+
+Each strategy is built from its spec (the scenario's ``fusion.<name>``). Adding a strategy: one
+file with a subclass decorated by ``register``.
 """
 
 from __future__ import annotations
 
 import abc
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
+from scanbot.config.fusion import register_spec
 from scanbot.errors import parse_name_list
 
 
@@ -45,11 +50,17 @@ def check_poses(poses: list[np.ndarray]) -> None:
 
 
 class FusionStrategy(abc.ABC):
-    name: str = ""
+    name: ClassVar[str] = ""
+    spec_class: ClassVar[type]
+
+    def __init__(self, spec) -> None:
+        self.spec = spec
 
     def fuse(
-        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float
+        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float, seed: int = 0
     ) -> FusionResult:
+        """One pose from the views' candidates; ``symmetries`` of the model (T_obj_obj', identity
+        included), its diameter, and the seed of any random draws."""
         check_poses([T for v in views for T, _ in v.candidates])
         with_estimates = [v for v in views if v.candidates]
         if not with_estimates:
@@ -62,11 +73,11 @@ class FusionStrategy(abc.ABC):
                 None,
                 details={"note": f"one view only (frame {with_estimates[0].index}): its best estimate"},
             )
-        return self._fuse(with_estimates, symmetries=symmetries, diameter_m=diameter_m)
+        return self._fuse(with_estimates, symmetries=symmetries, diameter_m=diameter_m, seed=seed)
 
     @abc.abstractmethod
     def _fuse(
-        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float
+        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float, seed: int
     ) -> FusionResult: ...
 
 
@@ -74,11 +85,11 @@ STRATEGIES: dict[str, type[FusionStrategy]] = {}
 
 
 def register(cls: type[FusionStrategy]) -> type[FusionStrategy]:
+    """Register a strategy class and give it its scenario section ``fusion.<name>``."""
     STRATEGIES[cls.name] = cls
+    register_spec(cls.name, cls.spec_class)
     return cls
 
 
 def parse_fusion_list(text: str) -> list[str]:
-    import scanbot.fusion  # noqa: F401  (registers the strategies)
-
     return parse_name_list(text, STRATEGIES, "fusion strategy(s)")

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from scanbot.config import HMMSpec
 from scanbot.fusion.base import FusionResult, FusionStrategy, ViewEstimates, register
 from scanbot.geometry.se3 import inv_T
 
@@ -76,11 +77,13 @@ def heading_and_tilt_deg(T_base_cam: np.ndarray) -> tuple[float, float]:
 @register
 class HMMFusion(FusionStrategy):
     name = "hmm"
+    spec_class = HMMSpec
     constant = False
 
-    def __init__(self, *, azimuth_bins: int = 8, elevation_bins: int = 3):
-        self.az_edges = np.linspace(-180.0, 180.0, azimuth_bins + 1)
-        self.el_edges = np.linspace(0.0, 90.0, elevation_bins + 1)
+    def __init__(self, spec: HMMSpec) -> None:
+        super().__init__(spec)
+        self.az_edges = np.linspace(-180.0, 180.0, spec.azimuth_bins + 1)
+        self.el_edges = np.linspace(0.0, 90.0, spec.elevation_bins + 1)
 
     @property
     def n_states(self) -> int:
@@ -108,7 +111,7 @@ class HMMFusion(FusionStrategy):
         return np.kron(A_az, A_el)  # state index = az * n_el + el
 
     def _fuse(
-        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float
+        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float, seed: int
     ) -> FusionResult:
         n = self.n_states
         B = np.full((len(views), n), EMISSION_FLOOR)

@@ -25,9 +25,10 @@ import itertools
 
 import numpy as np
 
-from scanbot.evaluation.metrics import align_to_symmetric
+from scanbot.config import MPAPESpec
 from scanbot.fusion.base import FusionResult, FusionStrategy, ViewEstimates, register
 from scanbot.geometry.se3 import make_T, so3_exp, so3_log
+from scanbot.geometry.symmetry import align_to_symmetric
 
 
 def combination_optimum(x: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, float]:
@@ -41,22 +42,17 @@ def combination_optimum(x: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, float
 @register
 class MPAPEFusion(FusionStrategy):
     name = "mpape"
+    spec_class = MPAPESpec
 
-    def __init__(
-        self,
-        *,
-        views: int = 6,
-        top_k: int = 3,
-        sigma_translation_m: float = 0.005,
-        sigma_rotation_deg: float = 5.0,
-    ):
-        self.views = views
-        self.top_k = top_k
-        self.sigma_t = sigma_translation_m
-        self.sigma_r = np.radians(sigma_rotation_deg)
+    def __init__(self, spec: MPAPESpec) -> None:
+        super().__init__(spec)
+        self.views = spec.views
+        self.top_k = spec.top_k
+        self.sigma_t = spec.sigma_translation_m
+        self.sigma_r = np.radians(spec.sigma_rotation_deg)
 
     def _fuse(
-        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float
+        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float, seed: int
     ) -> FusionResult:
         groups = [g for g in np.array_split(np.arange(len(views)), min(self.views, len(views))) if len(g)]
         grouped: list[list[tuple[np.ndarray, float]]] = []

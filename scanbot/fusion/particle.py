@@ -19,10 +19,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from scanbot.evaluation.metrics import align_to_symmetric
+from scanbot.config import ParticleSpec
 from scanbot.fusion.base import FusionResult, FusionStrategy, ViewEstimates, register
 from scanbot.fusion.means import pose_mean
 from scanbot.geometry.se3 import make_T, rotation_distance, so3_exp
+from scanbot.geometry.symmetry import align_to_symmetric
 
 
 def _perturb(T: np.ndarray, rng: np.random.Generator, sigma_t: float, sigma_r: float) -> np.ndarray:
@@ -32,34 +33,24 @@ def _perturb(T: np.ndarray, rng: np.random.Generator, sigma_t: float, sigma_r: f
 @register
 class ParticleFusion(FusionStrategy):
     name = "particle"
+    spec_class = ParticleSpec
 
-    def __init__(
-        self,
-        *,
-        particles: int = 300,
-        from_observations: int = 60,
-        diffusion_m: float = 0.001,
-        diffusion_deg: float = 0.5,
-        observation_sigma_m: float = 0.005,
-        converged_m: float = 0.002,
-        converged_deg: float = 2.0,
-        seed: int = 0,
-    ):
-        self.k = particles
-        self.k_a = from_observations
-        self.diffusion_m, self.diffusion_rad = diffusion_m, np.radians(diffusion_deg)
-        self.sigma = observation_sigma_m
-        self.converged_m, self.converged_rad = converged_m, np.radians(converged_deg)
-        self.seed = seed
+    def __init__(self, spec: ParticleSpec) -> None:
+        super().__init__(spec)
+        self.k = spec.particles
+        self.k_a = spec.from_observations
+        self.diffusion_m, self.diffusion_rad = spec.diffusion_m, np.radians(spec.diffusion_deg)
+        self.sigma = spec.observation_sigma_m
+        self.converged_m, self.converged_rad = spec.converged_m, np.radians(spec.converged_deg)
 
     def _points(self, diameter_m: float) -> np.ndarray:
         a = diameter_m / 2
         return np.array([[0, 0, 0], [a, 0, 0], [0, a, 0], [0, 0, a]], dtype=float)
 
     def _fuse(
-        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float
+        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float, seed: int
     ) -> FusionResult:
-        rng = np.random.default_rng(self.seed)
+        rng = np.random.default_rng(seed)
         P = self._points(diameter_m)
         first = views[0].candidates
         w0 = np.array([s for _, s in first], dtype=float) + 1e-9

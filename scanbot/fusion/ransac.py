@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from scanbot.config import RansacSpec
 from scanbot.fusion.base import FusionResult, FusionStrategy, ViewEstimates, check_poses, register
 from scanbot.fusion.means import pose_mean
 from scanbot.geometry.se3 import make_T
@@ -78,32 +79,22 @@ def ransac_se3(
 
 @register
 class RansacFusion(FusionStrategy):
-    """The paper's fusion (§2.2) behind the strategy interface."""
+    """The paper's fusion (§2.2) behind the strategy interface (spec: fusion.ransac)."""
 
     name = "ransac"
-
-    def __init__(
-        self,
-        *,
-        translation_threshold_m: float = 0.01,
-        rotation_threshold_deg: float = 15.0,
-        min_inliers: int = 5,
-    ):
-        self.translation_threshold_m = translation_threshold_m
-        self.rotation_threshold_rad = np.radians(rotation_threshold_deg)
-        self.min_inliers = min_inliers
+    spec_class = RansacSpec
 
     def _fuse(
-        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float
+        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float, seed: int
     ) -> FusionResult:
         poses = [T for v in views for T, _ in v.candidates]
         scores = [s for v in views for _, s in v.candidates]
         result = ransac_se3(
             poses,
             scores,
-            translation_threshold_m=self.translation_threshold_m,
-            rotation_threshold_rad=self.rotation_threshold_rad,
-            min_inliers=min(self.min_inliers, len(views)),
+            translation_threshold_m=self.spec.translation_threshold_m,
+            rotation_threshold_rad=np.radians(self.spec.rotation_threshold_deg),
+            min_inliers=min(self.spec.min_inliers, len(views)),
             symmetries=symmetries,
         )
         owners = [v.index for v in views for _ in v.candidates]

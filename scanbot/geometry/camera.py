@@ -73,8 +73,3 @@ class Intrinsics:
         v, u = np.nonzero(valid)
         uv = np.column_stack([u, v]).astype(np.float64)
         return self.backproject(uv, depth_m[v, u].astype(np.float64))
-
-    def pixel_rays(self) -> np.ndarray:
-        """Unnormalised ray (x/z, y/z, 1) of every pixel, shape (H, W, 3)."""
-        u, v = np.meshgrid(np.arange(self.width), np.arange(self.height))
-        return np.stack([(u - self.cx) / self.fx, (v - self.cy) / self.fy, np.ones(u.shape)], axis=-1)

@@ -1,8 +1,8 @@
 """SE(3) / SO(3) tools: construction, inverse, log/exp, and the paper's distances.
 
 Transforms are 4x4 float64 arrays named ``T_a_b`` (pose of frame b in frame a, ``p_a = T_a_b @ p_b``).
-Quaternions stay out of the core: the two helpers at the bottom are the only conversion points
-(MuJoCo wants wxyz; scipy and Rerun want xyzw).
+Quaternions stay out of the core: ``quat_wxyz_from_R`` at the bottom is the MuJoCo boundary
+(Rerun takes rotation matrices).
 """
 
 from __future__ import annotations
@@ -37,16 +37,6 @@ def rpy_to_R(rpy_rad: np.ndarray) -> np.ndarray:
     return Rotation.from_euler("xyz", rpy_rad).as_matrix()
 
 
-def hat(w: np.ndarray) -> np.ndarray:
-    """Skew-symmetric matrix, shape (3, 3), of w, shape (3,): hat(w) @ v = w x v."""
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-
-
-def vee(W: np.ndarray) -> np.ndarray:
-    """Inverse of hat: the vector of a skew-symmetric matrix."""
-    return np.array([W[2, 1], W[0, 2], W[1, 0]])
-
-
 def so3_exp(w: np.ndarray) -> np.ndarray:
     """Rodrigues: rotation vector w (axis * angle, rad), shape (3,) -> R, shape (3, 3)."""
     return Rotation.from_rotvec(w).as_matrix()
@@ -72,6 +62,13 @@ def rotation_distance(R1: np.ndarray, R2: np.ndarray) -> float:
     return rotation_angle(R1.T @ R2)
 
 
+def project_to_so3(M: np.ndarray) -> np.ndarray:
+    """The rotation nearest a 3x3 matrix in the Frobenius norm (SVD; a reflection is turned into
+    the nearest proper rotation). Used for averaged rotations."""
+    U, _, Vt = np.linalg.svd(M)
+    return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+
+
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:
     """Camera pose T_world_cam (OpenCV axes: z toward target, x right, y down) at ``eye``.
 
@@ -92,34 +89,3 @@ def quat_wxyz_from_R(R: np.ndarray) -> np.ndarray:
     """MuJoCo boundary: R, shape (3, 3) -> unit quaternion (w, x, y, z)."""
     x, y, z, w = Rotation.from_matrix(R).as_quat()
     return np.array([w, x, y, z])
-
-
-def quat_xyzw_from_R(R: np.ndarray) -> np.ndarray:
-    """scipy / Rerun boundary: R, shape (3, 3) -> unit quaternion (x, y, z, w)."""
-    return Rotation.from_matrix(R).as_quat()
-
-
-def so3_log_matrix(R: np.ndarray) -> np.ndarray:
-    """Eq. (4): log(R) as a skew-symmetric matrix (the paper's form), computed stably."""
-    return hat(so3_log(R))
-
-
-def _V(w: np.ndarray) -> np.ndarray:
-    """Left Jacobian of SO(3): maps a twist's translational part into the transform's."""
-    theta = float(np.linalg.norm(w))
-    W = hat(w)
-    if theta < 1e-8:
-        return np.eye(3) + 0.5 * W
-    return np.eye(3) + (1 - np.cos(theta)) / theta**2 * W + (theta - np.sin(theta)) / theta**3 * (W @ W)
-
-
-def se3_exp(xi: np.ndarray) -> np.ndarray:
-    """Twist xi = (rho, omega), shape (6,), translation part first -> T, shape (4, 4)."""
-    rho, w = np.asarray(xi[:3], float), np.asarray(xi[3:], float)
-    return make_T(so3_exp(w), _V(w) @ rho)
-
-
-def se3_log(T: np.ndarray) -> np.ndarray:
-    """Inverse of se3_exp: T, shape (4, 4) -> twist (rho, omega), shape (6,)."""
-    w = so3_log(T[:3, :3])
-    return np.concatenate([np.linalg.solve(_V(w), T[:3, 3]), w])

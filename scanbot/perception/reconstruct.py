@@ -21,7 +21,7 @@ import open3d as o3d
 from scanbot.config import ReconstructionSpec, SegmentationSpec
 from scanbot.errors import ReconstructionError
 from scanbot.geometry.camera import Intrinsics
-from scanbot.geometry.se3 import transform_points
+from scanbot.geometry.se3 import project_to_so3, transform_points
 from scanbot.kinematics import ur5
 from scanbot.perception.icp import trimmed_icp
 from scanbot.perception.segment import segment_object
@@ -81,14 +81,29 @@ def frame_view(
     """One frame's object: (mask, T_base_cam from FK(encoders) . T_tool_cam, raw points in the
     base frame (N, 3), filtered cloud with camera-facing normals), or None when the
     segmentation is empty. The single-view estimators see exactly this cloud."""
-    mask = segment_object(frame.rgb, frame.depth_m, segmentation)
+    T_base_cam = (kin or ur5()).fk(frame.joints_rad) @ T_tool_cam
+    return segment_and_backproject(
+        frame.rgb, frame.depth_m, T_base_cam, intr=intr, spec=spec, segmentation=segmentation
+    )
+
+
+def segment_and_backproject(
+    rgb: np.ndarray,
+    depth_m: np.ndarray,
+    T_base_cam: np.ndarray,
+    *,
+    intr: Intrinsics,
+    spec: ReconstructionSpec,
+    segmentation: SegmentationSpec,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, o3d.geometry.PointCloud] | None:
+    """``frame_view`` for an image pair seen from T_base_cam."""
+    mask = segment_object(rgb, depth_m, segmentation)
     if spec.mask_erosion_px > 0:  # silhouette pixels mix object and background depth
         size = 2 * spec.mask_erosion_px + 1
         mask = cv2.erode(mask.astype(np.uint8), np.ones((size, size), np.uint8)).astype(bool)
     if mask.sum() < segmentation.min_pixels:
         return None
-    T_base_cam = (kin or ur5()).fk(frame.joints_rad) @ T_tool_cam
-    raw = transform_points(T_base_cam, intr.depth_to_points(filter_depth(frame.depth_m, spec), mask))
+    raw = transform_points(T_base_cam, intr.depth_to_points(filter_depth(depth_m, spec), mask))
     return mask, T_base_cam, raw, _frame_cloud(raw, T_base_cam[:3, 3], spec)
 
 
@@ -197,8 +212,7 @@ def _mean_anchor(steps: list[FrameStep], centre_base: np.ndarray) -> np.ndarray:
         C = step.T_base_cam_refined @ np.linalg.inv(step.T_base_cam_fk)
         rotations.append(C[:3, :3])
         translations.append(C[:3, :3] @ centre_base + C[:3, 3] - centre_base)  # motion of c
-    U, _, Vt = np.linalg.svd(np.mean(rotations, axis=0))
-    R_mean = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    R_mean = project_to_so3(np.mean(rotations, axis=0))
     t_mean = np.mean(translations, axis=0)
     # mean correction M: p -> R_mean (p - c) + c + t_mean; G = M^-1
     M = np.eye(4)

@@ -63,10 +63,6 @@ class RobotSim:
         a = 0.0 if t1 == t0 else (t_s - t0) / (t1 - t0)
         return (1 - a) * self._q_log[i - 1] + a * self._q_log[i]
 
-    def T_base_tool_true(self) -> np.ndarray:
-        b = self.world.tool_body_id
-        return make_T(self.data.xmat[b].reshape(3, 3), self.data.xpos[b])
-
     def T_base_cam_true(self) -> np.ndarray:
         """Ground-truth camera pose (OpenCV axes), vibration included."""
         c = self.world.camera_id

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -46,7 +47,9 @@ class RerunLog:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
-        self.rec = rr.RecordingStream("scanbot", recording_id=recording_name)
+        # a fresh id per recording: two runs of one scenario open side by side, not merged
+        self.rec = rr.RecordingStream("scanbot", recording_id=str(uuid.uuid4()))
+        self.rec.send_recording_name(recording_name)
         self.rec.save(str(self._tmp))
         self._revolute = []
 
@@ -288,48 +291,34 @@ class RerunLog:
 
     # -- LINE-2D ------------------------------------------------------------------------------
 
-    def log_line2d_frame(self, index: int, rgb: np.ndarray, matches, lib) -> None:
-        """The frame with its matched templates' boxes, best first, labelled by similarity."""
+    def log_view_boxes(
+        self, name: str, index: int, rgb: np.ndarray, boxes_xywh: list, labels: list[str]
+    ) -> None:
+        """A frame with the boxes an image estimator matched (best first, green), on ``frame``."""
         self.rec.set_time("frame", sequence=index)
-        self.rec.log("line2d/image", rr.Image(rgb).compress(jpeg_quality=85))
-        if matches:
-            boxes = [[m.x, m.y, lib.boxes[m.template][2], lib.boxes[m.template][3]] for m in matches]
+        self.rec.log(f"{name}/image", rr.Image(rgb).compress(jpeg_quality=85))
+        if boxes_xywh:
             self.rec.log(
-                "line2d/image/matches",
+                f"{name}/image/matches",
                 rr.Boxes2D(
-                    array=boxes,
+                    array=boxes_xywh,
                     array_format=rr.Box2DFormat.XYWH,
-                    labels=[f"{m.similarity:.1f} %" for m in matches],
-                    colors=[(0, 230, 90)] + [(230, 200, 0)] * (len(matches) - 1),
+                    labels=labels,
+                    colors=[(0, 230, 90)] + [(230, 200, 0)] * (len(boxes_xywh) - 1),
                 ),
             )
         else:
-            self.rec.log("line2d/image/matches", rr.Clear(recursive=False))
-
-    def log_line2d_estimates(self, poses: list[np.ndarray], inlier: list[bool]) -> None:
-        """Per-view estimates as small axes, RANSAC inliers green and outliers red."""
-        if not poses:
-            return
-        origins = np.array([T[:3, 3] for T in poses])
-        for axis, name in enumerate(("x", "y", "z")):
-            vectors = np.array([T[:3, axis] * 0.02 for T in poses])
-            colors = [(40, 200, 80) if ok else (220, 50, 50) for ok in inlier]
-            self.rec.log(
-                f"world/line2d/estimates/{name}",
-                rr.CoordinateFrame(BASE_FRAME),
-                rr.Arrows3D(origins=origins, vectors=vectors, colors=colors, radii=0.0005),
-                static=True,
-            )
+            self.rec.log(f"{name}/image/matches", rr.Clear(recursive=False))
 
 
 @contextmanager
-def optional_recording(path: Path | None, name: str) -> Iterator[RerunLog | None]:
-    """A RerunLog for ``path`` (None: no recording, and no cost). The file appears only when the
-    block completes; on an exception it is discarded."""
+def optional_recording(path: Path | None, command: str, scenario) -> Iterator[RerunLog | None]:
+    """A RerunLog for ``path`` (None: no recording, and no cost), named after the command and the
+    scenario. The file appears only when the block completes; on an exception it is discarded."""
     if path is None:
         yield None
         return
-    rlog = RerunLog(path, recording_name=name)
+    rlog = RerunLog(path, recording_name=f"{command}-{scenario.name}-seed{scenario.seed}")
     try:
         yield rlog
     except BaseException:

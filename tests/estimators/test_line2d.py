@@ -5,13 +5,13 @@ import numpy as np
 import pytest
 
 from scanbot.config import Line2DSpec
-from scanbot.estimators import model_cloud
-from scanbot.estimators.line2d import _template_world, load_or_build_library, match_frame, view_directions
-from scanbot.evaluation.metrics import pose_errors
+from scanbot.estimators.line2d import match_frame
+from scanbot.estimators.line2d_library import _template_world, load_or_build_library, view_directions
 from scanbot.geometry.camera import Intrinsics, convert_camera_axes
 from scanbot.geometry.se3 import inv_T, look_at, make_T, quat_wxyz_from_R, rpy_to_R
 from scanbot.models import get_model
 from scanbot.sim.camera import RGBDRenderer
+from tests.helpers import errors
 
 INTR = Intrinsics(width=320, height=240, fx=285.15, fy=285.15, cx=159.5, cy=119.5)
 SPEC = Line2DSpec(subdivisions=1, min_elevation_deg=30.0, inplane_step_deg=15.0, similarity_threshold=70.0)
@@ -57,7 +57,7 @@ def test_pose_recovery_from_a_rendered_view(name):
     rgb, depth = render(info, T_obj_cam)
     matches = match_frame(lib, rgb, depth, INTR, SPEC)
     assert matches
-    err = pose_errors(matches[0].T_cam_obj, inv_T(T_obj_cam), info, model_cloud(info).vertices)
+    err = errors(matches[0].T_cam_obj, inv_T(T_obj_cam), info)
     assert err.rot_err_deg < 5.0
     assert err.trans_err_mm < 5.0
 

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from scanbot.estimators import Observation, get_estimator, model_cloud
+from scanbot.estimators import model_cloud
 from scanbot.estimators.pca import UNDETERMINED, get_sign_pca, pca_frame, table1_rotation
-from scanbot.evaluation.metrics import pose_errors
 from scanbot.geometry.se3 import make_T, rpy_to_R, transform_points
 from scanbot.models import get_model
+from tests.helpers import cloud, errors, make_estimator
 
 U = UNDETERMINED
 
@@ -68,13 +68,12 @@ def test_pca_icp_recovers_a_known_pose_of_a_noise_free_model_cloud(name):
     info = get_model(name)
     model = model_cloud(info)
     T = make_T(rpy_to_R(np.radians([10.0, -20.0, 140.0])), np.array([0.55, -0.02, 0.04]))
-    obs = Observation(transform_points(T, model.points[::3]), model.normals[::3] @ T[:3, :3].T, "multi")
-    est = get_estimator("pca").estimate(obs, model)
-    err = pose_errors(est.best, T, info, model.vertices)
+    obs = cloud(transform_points(T, model.points[::3]), model.normals[::3] @ T[:3, :3].T)
+    est = make_estimator("pca", name).estimate_cloud(obs)
+    err = errors(est.best, T, info)
     assert err.rot_err_deg < 0.5 and err.trans_err_mm < 1.0
 
 
 def test_too_few_points_is_no_estimate():
-    model = model_cloud(get_model("pvc_tee"))
-    est = get_estimator("pca").estimate(Observation(np.zeros((5, 3)), np.ones((5, 3)), "single"), model)
+    est = make_estimator("pca", "pvc_tee").estimate_cloud(cloud(np.zeros((5, 3)), np.ones((5, 3))))
     assert est.best is None and "needs at least" in est.no_estimate_reason

@@ -3,12 +3,13 @@
 import numpy as np
 import pytest
 
+from scanbot.config import PPFSpec
 from scanbot.errors import ScanbotError
-from scanbot.estimators import Observation, get_estimator, model_cloud, parse_estimator_list
-from scanbot.estimators.ppf import PPFParams, _align_to_x, load_or_train, pair_features
-from scanbot.evaluation.metrics import pose_errors
+from scanbot.estimators import model_cloud, parse_estimator_list
+from scanbot.estimators.ppf import _align_to_x, load_or_train, pair_features
 from scanbot.geometry.se3 import make_T, rpy_to_R, transform_points
 from scanbot.models import get_model
+from tests.helpers import cloud, errors, make_estimator
 
 
 @pytest.fixture(autouse=True)
@@ -53,14 +54,14 @@ def test_ppf_recovers_a_known_pose_of_a_noise_free_model_cloud(name, partial):
     if partial:  # what a camera above sees
         keep = ((np.array([0.5, 0.05, 0.6]) - pts) * nrm).sum(1) > 0
         pts, nrm = pts[keep], nrm[keep]
-    est = get_estimator("ppf").estimate(Observation(pts, nrm, "single"), model)
-    err = pose_errors(est.best, T, info, model.vertices)
+    est = make_estimator("ppf", name).estimate_cloud(cloud(pts, nrm))
+    err = errors(est.best, T, info)
     assert err.rot_err_deg < 0.5 and err.trans_err_mm < 1.0
 
 
 def test_table_is_cached_and_a_corrupt_cache_is_rebuilt(cache):
     model = model_cloud(get_model("pvc_elbow"))
-    params = PPFParams()
+    params = PPFSpec()
     first, cached = load_or_train(model, params)
     assert not cached
     files = list((cache / "ppf").glob("*.npz"))
@@ -70,20 +71,19 @@ def test_table_is_cached_and_a_corrupt_cache_is_rebuilt(cache):
     files[0].write_bytes(b"not a table")
     rebuilt, cached = load_or_train(model, params)
     assert not cached and np.array_equal(rebuilt.keys, first.keys)
-    # other parameters are another table, never the old one
-    other, cached = load_or_train(model, PPFParams(angle_bins=20))
+    # parameters the table depends on make another table, never the old one; the others do not
+    other, cached = load_or_train(model, PPFSpec(angle_bins=20))
     assert not cached and len(list((cache / "ppf").glob("*.npz"))) == 2
+    _, cached = load_or_train(model, PPFSpec(refine_clusters=2, alpha_bins=24))
+    assert cached and len(list((cache / "ppf").glob("*.npz"))) == 2
 
 
 def test_no_estimate_reasons():
-    model = model_cloud(get_model("pvc_tee"))
-    ppf = get_estimator("ppf")
-    tiny = ppf.estimate(Observation(np.zeros((10, 3)), np.tile([0.0, 0.0, 1.0], (10, 1)), "single"), model)
+    ppf = make_estimator("ppf", "pvc_tee")
+    tiny = ppf.estimate_cloud(cloud(np.zeros((10, 3)), np.tile([0.0, 0.0, 1.0], (10, 1))))
     assert tiny.best is None and "needs at least 30" in tiny.no_estimate_reason
     rng = np.random.default_rng(0)
-    dot = ppf.estimate(
-        Observation(rng.normal(0, 1e-4, (60, 3)), np.tile([0.0, 0.0, 1.0], (60, 1)), "single"), model
-    )
+    dot = ppf.estimate_cloud(cloud(rng.normal(0, 1e-4, (60, 3)), np.tile([0.0, 0.0, 1.0], (60, 1))))
     assert dot.best is None and "subsampling" in dot.no_estimate_reason
 
 

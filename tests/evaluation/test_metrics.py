@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from scanbot.evaluation.metrics import deviation_from_median, median_pose, pose_errors, symmetry_transforms
+from scanbot.evaluation.median import deviation_from_median, median_pose
+from scanbot.evaluation.metrics import pose_errors as _pose_errors
 from scanbot.geometry.se3 import make_T, rpy_to_R, so3_exp
 from scanbot.models import ModelInfo
 
@@ -18,6 +19,12 @@ def info(discrete=(), continuous=(), diameter=0.1) -> ModelInfo:
         size_m=(0, 0, 0),
         symmetries_discrete=tuple(discrete),
         symmetries_continuous=tuple(continuous),
+    )
+
+
+def pose_errors(T_est, T_gt, model: ModelInfo, points):
+    return _pose_errors(
+        T_est, T_gt, points_obj=points, symmetries=model.symmetries(), diameter_m=model.diameter_m
     )
 
 
@@ -51,7 +58,7 @@ def test_half_turn_is_an_error_unless_it_is_a_symmetry():
 
 def test_continuous_symmetry_ignores_rotation_about_its_axis():
     cylinder = info(continuous=[(np.array([0.0, 0.0, 1.0]), np.zeros(3))])
-    assert len(symmetry_transforms(cylinder)) == 360
+    assert len(cylinder.symmetries()) == 360
     T_est = make_T(so3_exp(np.array([0.0, 0.0, np.radians(37.0)])), np.zeros(3))
     e = pose_errors(T_est, np.eye(4), cylinder, SQUARE)
     assert e.rot_err_deg == pytest.approx(0.0, abs=1e-6)

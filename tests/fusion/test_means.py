@@ -6,29 +6,22 @@ from scipy.spatial.transform import Rotation
 
 from scanbot.fusion.means import chordal_mean, karcher_mean, pose_mean, weighted_translation_mean
 from scanbot.fusion.ransac import ransac_se3
-from scanbot.geometry.se3 import (
-    make_T,
-    rotation_distance,
-    se3_exp,
-    se3_log,
-    so3_exp,
-    so3_log,
-    so3_log_matrix,
-    translation_distance,
-)
+from scanbot.geometry.se3 import make_T, rotation_distance, so3_exp, so3_log, translation_distance
+from tests.helpers import perturb
 
 
-def test_se3_log_exp_round_trip():
+def so3_log_matrix(R: np.ndarray) -> np.ndarray:
+    """Eq. (4) of the paper: log(R) as a skew-symmetric matrix, from the rotation vector."""
+    w = so3_log(R)
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def test_so3_log_exp_round_trip():
     rng = np.random.default_rng(0)
     for _ in range(50):
-        xi = np.concatenate([rng.normal(0, 0.5, 3), rng.normal(0, 1.0, 3)])
-        xi[3:] *= min(1.0, 3.0 / np.linalg.norm(xi[3:]))  # angle below pi
-        assert np.allclose(se3_log(se3_exp(xi)), xi, atol=1e-9)
-        T = se3_exp(xi)
-        assert np.allclose(se3_exp(se3_log(T)), T, atol=1e-9)
-    # a pure rotation about the origin moves no point on its axis
-    T = se3_exp(np.array([0, 0, 0, 0, 0, 1.0]))
-    assert np.allclose(T[:3, 3], 0)
+        w = rng.normal(0, 1.0, 3)
+        w *= min(1.0, 3.0 / np.linalg.norm(w))  # angle below pi
+        assert np.allclose(so3_log(so3_exp(w)), w, atol=1e-9)
 
 
 def test_distances_against_scipy():
@@ -80,10 +73,7 @@ def test_weighted_translation_mean():
 def test_ransac_finds_the_right_cluster_among_60_percent_outliers():
     rng = np.random.default_rng(4)
     truth = make_T(Rotation.from_euler("xyz", [0.1, 0.5, -1.0]).as_matrix(), np.array([0.5, 0.0, 0.05]))
-    good = [
-        truth @ se3_exp(np.concatenate([rng.normal(0, 0.001, 3), rng.normal(0, np.radians(0.5), 3)]))
-        for _ in range(20)
-    ]
+    good = [perturb(truth, rng, mm=1.0, deg=0.5) for _ in range(20)]
     bad = [make_T(Rotation.random(random_state=rng).as_matrix(), rng.uniform(0.3, 0.7, 3)) for _ in range(30)]
     poses = good + bad
     order = rng.permutation(len(poses))

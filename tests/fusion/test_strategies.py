@@ -7,13 +7,20 @@ import pytest
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
+from scanbot.config import FUSION_SPECS, HMMSpec
 from scanbot.fusion import STRATEGIES, ViewEstimates, parse_fusion_list
 from scanbot.fusion.hmm import HMMFusion, transition_1d, viterbi
 from scanbot.fusion.mpape import combination_optimum
-from scanbot.geometry.se3 import look_at, make_T, rotation_distance, se3_exp
+from scanbot.geometry.se3 import look_at, make_T, rotation_distance
+from tests.helpers import perturb
 
 TRUTH = make_T(Rotation.from_euler("xyz", [0.2, -0.1, 0.7]).as_matrix(), np.array([0.55, 0.0, 0.03]))
 EYE = [np.eye(4)]
+
+
+def strategy(name: str):
+    """A registered strategy with its default spec."""
+    return STRATEGIES[name](FUSION_SPECS[name]())
 
 
 def view(i, candidates, T_cam=None):
@@ -21,7 +28,7 @@ def view(i, candidates, T_cam=None):
 
 
 def noisy(T, rng, mm=1.0, deg=0.5):
-    return T @ se3_exp(np.concatenate([rng.normal(0, mm / 1000, 3), rng.normal(0, np.radians(deg), 3)]))
+    return perturb(T, rng, mm=mm, deg=deg)
 
 
 def test_mpape_closed_form_equals_numeric_maximisation():
@@ -44,7 +51,7 @@ def test_mpape_correct_estimate_in_two_views_beats_a_wrong_one_in_one():
         view(2, [(wrong, 0.95)]),
     ]
     views += [view(i, []) for i in range(3, 6)]
-    result = STRATEGIES["mpape"]().fuse(views, symmetries=EYE, diameter_m=0.13)
+    result = strategy("mpape").fuse(views, symmetries=EYE, diameter_m=0.13)
     assert np.linalg.norm(result.T_base_obj[:3, 3] - TRUTH[:3, 3]) < 0.003
     assert result.details["views_used"] == 2
 
@@ -60,7 +67,7 @@ def test_particle_filter_converges_with_30_percent_outliers():
         else:
             T = noisy(TRUTH, rng)
         views.append(view(i, [(T, 0.8)]))
-    result = STRATEGIES["particle"](seed=3).fuse(views, symmetries=EYE, diameter_m=0.13)
+    result = strategy("particle").fuse(views, symmetries=EYE, diameter_m=0.13, seed=3)
     assert np.linalg.norm(result.T_base_obj[:3, 3] - TRUTH[:3, 3]) < 0.002
     assert rotation_distance(result.T_base_obj[:3, :3], TRUTH[:3, :3]) < np.radians(1.0)
     assert (
@@ -93,7 +100,7 @@ def test_hmm_transitions_follow_eq_6_for_a_known_rotation():
     for i in range(8):
         assert A[i, i] == pytest.approx(35 / 45)
         assert A[i, (i + 1) % 8] == pytest.approx(10 / 45)  # the motion carries a tenth of a sector over
-    hmm = HMMFusion(azimuth_bins=8, elevation_bins=3)
+    hmm = HMMFusion(HMMSpec(azimuth_bins=8, elevation_bins=3))
     cam0 = look_at(np.array([0.3, 0.0, 0.4]), np.array([0.55, 0.0, 0.0]))
     turn = make_T(Rotation.from_euler("z", 10, degrees=True).as_matrix(), np.zeros(3))
     about = make_T(np.eye(3), np.array([0.55, 0.0, 0.0]))
@@ -101,7 +108,7 @@ def test_hmm_transitions_follow_eq_6_for_a_known_rotation():
     T = hmm.transition(cam0, cam1)
     assert np.allclose(T.sum(1), 1.0)
     assert np.allclose(T, np.kron(A, np.eye(3)), atol=1e-9)
-    constant = STRATEGIES["mhmm"]().transition(cam0, cam1)
+    constant = strategy("mhmm").transition(cam0, cam1)
     assert np.allclose(constant, 1.0 / 24)
 
 
@@ -119,19 +126,19 @@ def test_hmm_prefers_estimates_that_follow_the_motion():
         # the wrong camp is the wrong pose each frame, relabelled at random: it does not move smoothly
         bad = make_T(Rotation.random(random_state=rng).as_matrix(), centre) if i % 2 else wrong
         views.append(view(i, [(noisy(truth, rng), 0.6), (bad, 0.65)], cam))
-    result = STRATEGIES["hmm"]().fuse(views, symmetries=EYE, diameter_m=0.13)
+    result = strategy("hmm").fuse(views, symmetries=EYE, diameter_m=0.13)
     assert rotation_distance(result.T_base_obj[:3, :3], TRUTH[:3, :3]) < np.radians(3)
 
 
 def test_degenerate_inputs():
-    for name, cls in STRATEGIES.items():
-        strategy = cls()
-        assert strategy.fuse([view(0, []), view(1, [])], symmetries=EYE, diameter_m=0.1).no_estimate_reason
-        one = strategy.fuse([view(0, [(TRUTH, 0.7)]), view(1, [])], symmetries=EYE, diameter_m=0.1)
+    for name in STRATEGIES:
+        fusion = strategy(name)
+        assert fusion.fuse([view(0, []), view(1, [])], symmetries=EYE, diameter_m=0.1).no_estimate_reason
+        one = fusion.fuse([view(0, [(TRUTH, 0.7)]), view(1, [])], symmetries=EYE, diameter_m=0.1)
         assert np.allclose(one.T_base_obj, TRUTH) and "one view only" in one.details["note"], name
         bad = np.full((4, 4), np.nan)
         with pytest.raises(ValueError, match="not a finite"):
-            strategy.fuse([view(0, [(bad, 0.5)]), view(1, [(TRUTH, 0.5)])], symmetries=EYE, diameter_m=0.1)
+            fusion.fuse([view(0, [(bad, 0.5)]), view(1, [(TRUTH, 0.5)])], symmetries=EYE, diameter_m=0.1)
     assert parse_fusion_list("ransac,hmm") == ["ransac", "hmm"]
     with pytest.raises(Exception, match="choose from hmm, mhmm, mpape, particle, ransac"):
         parse_fusion_list("kalman")

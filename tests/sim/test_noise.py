@@ -24,7 +24,8 @@ OFF = DepthNoiseSpec(
 def tilted_plane_depth(z0: float, tilt_rad: float) -> np.ndarray:
     """z-depth of the plane through (0, 0, z0) whose normal is tilted by tilt_rad about the camera x axis."""
     n = np.array([0.0, np.sin(tilt_rad), -np.cos(tilt_rad)])
-    rays = INTR.pixel_rays()
+    u, v = np.meshgrid(np.arange(INTR.width), np.arange(INTR.height))
+    rays = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones(u.shape)], axis=-1)
     # points z * ray with n . (z ray - p0) = 0
     return (n @ np.array([0, 0, z0]) / (rays @ n)).astype(np.float32)
 

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 
 from scanbot.cli import main
-from scanbot.config import scenario_from_dict
+from scanbot.config import scenario_from_dict, with_setting
 from scanbot.errors import ConfigError
-from scanbot.evaluation import experiment
-from scanbot.pipeline import run_compare
+from scanbot.experiments import plan, runner
+from scanbot.experiments.compare import run_compare
+from scanbot.experiments.statistics import summarize
 from tests.test_cli import SMALL_RUN, write_scenario
 
-FAST = {**SMALL_RUN, "estimation": {**SMALL_RUN["estimation"], "estimators": ["pca", "ppf"]}}
+FAST = {**SMALL_RUN, "estimation": {"estimators": ["pca", "ppf"]}}
 
 
 @pytest.fixture(autouse=True)
@@ -78,42 +79,55 @@ def test_process_pool_and_ray_give_the_same_numbers(tmp_path, scenario):
             assert a["estimators"][name][mode]["T_base_obj"] == b["estimators"][name][mode]["T_base_obj"]
 
 
-def test_sweep_rows_per_value_and_plot(tmp_path, scenario):
+def test_sweep_over_a_ppf_parameter_rows_per_value_and_plot(tmp_path, scenario):
     out = tmp_path / "sweep"
     rows, _ = run_compare(
         [scenario],
         out,
         trials=1,
         workers=1,
-        sweep="encoders.latency_s=0.0,0.03",
+        sweep="estimators.ppf.sampling_fraction=0.04,0.08",
         estimators=["ppf"],
+        fusion=[],
         progress=False,
     )
-    assert sorted({r["sweep_value"] for r in rows}) == [0.0, 0.03]
-    assert (out / "sweep_tiny_encoders.latency_s.png").is_file()
+    assert sorted({r["sweep_value"] for r in rows}) == [0.04, 0.08]
+    assert {r["mode"] for r in rows} == {"single", "multi"}
+    assert (out / "sweep_tiny_estimators.ppf.sampling_fraction.png").is_file()
+    # each value ran with its own setting: the two PPF tables differ, so do the trials' scan points
+    trials = {json.loads(p.read_text())["sweep_value"]: json.loads(p.read_text()) for p in trial_files(out)}
+    assert (
+        trials[0.04]["estimators"]["ppf"]["multi"]["T_base_obj"]
+        != trials[0.08]["estimators"]["ppf"]["multi"]["T_base_obj"]
+    )
 
 
 def test_sweep_parsing(scenario):
-    sweep = experiment.parse_sweep("calibration.inject_error.translation_m=[0,0,0],[0.002,0,0]", scenario)
+    sweep = plan.parse_sweep("calibration.inject_error.translation_m=[0,0,0],[0.002,0,0]", scenario)
     assert sweep.values == ([0, 0, 0], [0.002, 0, 0])
-    assert experiment.with_setting(scenario, "noise.depth.axial_scale", 2.0).noise.depth.axial_scale == 2.0
-    with pytest.raises(ConfigError, match="unknown key 'noise.depth.axial_scal'; valid keys are: name, seed"):
-        experiment.parse_sweep("noise.depth.axial_scal=1,2", scenario)
-    with pytest.raises(ConfigError, match="must be a number"):
-        experiment.with_setting(scenario, "encoders.latency_s", "slow")
+    assert with_setting(scenario, "noise.depth.axial_scale", 2.0).noise.depth.axial_scale == 2.0
+    with pytest.raises(
+        ConfigError, match=r"unknown key 'noise.depth.axial_scal' \(did you mean 'noise.depth.axial_scale'"
+    ):
+        plan.parse_sweep("noise.depth.axial_scal=1,2", scenario)
+    with pytest.raises(ConfigError, match="'encoders.latency_s' must be a number"):
+        plan.parse_sweep("encoders.latency_s=0.01,slow", scenario)
+    # estimator and fusion parameters are sweepable like any other key
+    sweep = plan.parse_sweep("estimators.ppf.angle_bins=20,30", scenario)
+    assert sweep.key == "estimators.ppf.angle_bins" and sweep.values == (20, 30)
+    with pytest.raises(ConfigError, match="'fusion.ransac.min_inliers' must be at least 1"):
+        plan.parse_sweep("fusion.ransac.min_inliers=3,0", scenario)
 
 
 def test_a_crashing_trial_is_recorded_and_the_experiment_goes_on(tmp_path, scenario, monkeypatch):
-    import scanbot.pipeline as pipeline
+    real = runner.reconstruct_scan
 
-    real = pipeline.reconstruct_scan
-
-    def flaky(sc, *args, **kwargs):
-        if sc.seed == scenario.seed + 1:
+    def flaky(scan, *args, **kwargs):
+        if scan.meta["seed"] == scenario.seed + 1:
             raise RuntimeError("simulated crash")
-        return real(sc, *args, **kwargs)
+        return real(scan, *args, **kwargs)
 
-    monkeypatch.setattr(pipeline, "reconstruct_scan", flaky)
+    monkeypatch.setattr(runner, "reconstruct_scan", flaky)
     out = tmp_path / "crash"
     rows, table = run_compare([scenario], out, trials=2, workers=1, estimators=["ppf"], progress=False)
     failed = [json.loads(p.read_text()) for p in trial_files(out) if json.loads(p.read_text())["failed"]]
@@ -162,17 +176,16 @@ def test_deviation_statistics_of_identical_trials_are_zero():
         }
         for _ in range(3)
     ]
-    (row,) = experiment.summarize(results)
+    (row,) = summarize(results)
     assert row["deviation_position_m"] == 0.0 and row["deviation_rotation"] == 0.0
     assert row["rot_err_deg_median"] == 1.0 and row["success_rate"] == 1.0
 
 
 def test_summary_deviation_is_symmetry_aware():
     # the tee's 180-degree symmetry about its branch axis: two equivalent estimates
-    from scanbot.evaluation.metrics import symmetry_transforms
     from scanbot.models import get_model
 
-    S = symmetry_transforms(get_model("pvc_tee"))[1]
+    S = get_model("pvc_tee").symmetries()[1]
     T = np.eye(4)
     entry = {
         "rot_err_deg": 0.1,
@@ -194,5 +207,5 @@ def test_summary_deviation_is_symmetry_aware():
         }
         for P in (T, T @ S, T)
     ]
-    (row,) = experiment.summarize(results)
+    (row,) = summarize(results)
     assert row["deviation_rotation"] == pytest.approx(0.0, abs=1e-9)

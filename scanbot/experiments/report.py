@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 from pathlib import Path
 
 import matplotlib
 import numpy as np
+
+from scanbot.experiments.plan import safe_label
+from scanbot.io import write_bytes
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -22,18 +24,12 @@ CSV_COLUMNS = (
 )  # fmt: skip
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
 def _save_figure(fig, path: Path) -> Path:
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
-    _atomic_write(path, buf.getvalue())
+    write_bytes(path, buf.getvalue())
     return path
 
 
@@ -43,7 +39,7 @@ def write_csv(rows: list[dict], path: Path) -> None:
     writer.writeheader()
     for row in rows:
         writer.writerow(row)
-    _atomic_write(path, buf.getvalue().encode())
+    write_bytes(path, buf.getvalue().encode())
 
 
 def _cell(rows: list[dict], variant: str, estimator: str, key: str, fmt: str) -> str:
@@ -133,8 +129,7 @@ def plot_histograms(rows: list[dict], out_dir: Path) -> list[Path]:
                         ax.hist(values[mode], bins=edges, alpha=0.6, color=color, label=mode)
                 ax.set_title(f"{e.upper()}: deviation from median, {title}", fontsize=9)
                 ax.legend(fontsize=8)
-            safe = "".join(c if c.isalnum() or c in "-_.=@" else "_" for c in v)
-            paths.append(_save_figure(fig, out_dir / f"hist_{safe}_{e}.png"))
+            paths.append(_save_figure(fig, out_dir / f"hist_{safe_label(v)}_{e}.png"))
     return paths
 
 

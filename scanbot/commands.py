@@ -1,0 +1,193 @@
+"""One function per command: claim the output, open the recording, run the stages, write the
+results atomically. The CLI parses arguments and calls these; so can a script."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from scanbot.calibration import HandEyeResult, load_handeye, write_handeye
+from scanbot.config import Scenario, to_yaml
+from scanbot.errors import ScanbotError
+from scanbot.estimators import parse_estimator_list
+from scanbot.io import atomic_path, claim_dir, claim_result_dir, digest, read_json, write_json
+from scanbot.scan_io import load_scan
+from scanbot.stages.calibrate import ensure_handeye, run_calibration
+from scanbot.stages.estimate import EstimationSetup, estimate_all, results_payload
+from scanbot.stages.reconstruct import ReconstructionResult, reconstruct_scan
+from scanbot.stages.scan import ScanSummary, record_scan
+from scanbot.viz.rerun_log import RerunLog, optional_recording
+
+RUN_ENTRIES = ("calibration", "scan", "reconstruction.json", "reconstruction.ply", "results.json")
+
+
+def config(scenario: Scenario) -> str:
+    """``scanbot config``: the resolved scenario as YAML."""
+    return to_yaml(scenario)
+
+
+def scan(
+    scenario: Scenario, out_dir: Path, *, rerun_path: Path | None = None, progress: bool = True
+) -> ScanSummary:
+    """``scanbot scan``: simulate the scan into ``out_dir`` (refused when it holds anything but
+    the same scan)."""
+    out_dir = Path(out_dir)
+    claim_result_dir(out_dir, marker="scan.json", fingerprint=scenario.scan_fingerprint(), what="scan")
+    with optional_recording(rerun_path, "scan", scenario) as rlog:
+        return record_scan(scenario, out_dir, rlog=rlog, progress=progress)
+
+
+def calibrate(
+    scenario: Scenario, out_dir: Path, *, method: str | None = None, rerun_path: Path | None = None
+) -> HandEyeResult:
+    """``scanbot calibrate``: simulate the board views, solve the hand-eye transform, write
+    ``out_dir/handeye.json``."""
+    claim_dir(out_dir, owned={"handeye.json"}, what="calibration")
+    with optional_recording(rerun_path, "calibrate", scenario) as rlog:
+        result = run_calibration(scenario, method=method, rlog=rlog)
+    write_handeye(result.to_dict(), Path(out_dir) / "handeye.json")
+    return result
+
+
+@dataclass
+class Reconstructed:
+    scan: object
+    result: ReconstructionResult
+    notes: list[str] = field(default_factory=list)
+
+
+def reconstruct(
+    scenario: Scenario,
+    out_dir: Path,
+    *,
+    scan_dir: Path | None = None,
+    handeye_path: Path | None = None,
+    rerun_path: Path | None = None,
+    progress: bool = True,
+) -> tuple[dict, list[str]]:
+    """``scanbot reconstruct``: calibrate (cached), scan (unless given), reconstruct; writes
+    reconstruction.ply/.json. Returns the report and the notes."""
+    out_dir = Path(out_dir)
+    claim_dir(out_dir, owned=RUN_ENTRIES, what="reconstruction")
+    with optional_recording(rerun_path, "reconstruct", scenario) as rlog:
+        done = reconstruction_in(
+            scenario, out_dir, scan_dir=scan_dir, handeye_path=handeye_path, rlog=rlog, progress=progress
+        )
+    return done.result.report, done.notes
+
+
+def run(
+    scenario: Scenario,
+    out_dir: Path,
+    *,
+    estimators: list[str] | None = None,
+    fusion: list[str] | None = None,
+    rerun_path: Path | None = None,
+    progress: bool = True,
+) -> tuple[dict, list[str]]:
+    """``scanbot run``, the main job: calibration (cached) -> scan -> reconstruction -> every
+    estimator, single and multi view, and every fusion strategy; writes results.json. The same
+    command again into the same ``out_dir`` reuses what still matches and replaces the rest."""
+    if estimators is not None:
+        parse_estimator_list(",".join(estimators))  # unknown names fail before any work
+    out_dir = Path(out_dir)
+    claim_dir(out_dir, owned=RUN_ENTRIES, what="run")
+    with optional_recording(rerun_path, "run", scenario) as rlog:
+        done = reconstruction_in(scenario, out_dir, rlog=rlog, progress=progress)
+        results = estimate_all(
+            done.scan,
+            done.result,
+            EstimationSetup.of(scenario),
+            names=estimators,
+            fusion=fusion,
+            rlog=rlog,
+            progress=progress,
+        )
+        payload = results_payload(scenario, done.scan, done.result, results)
+        write_json(out_dir / "results.json", payload)
+    return payload, done.notes
+
+
+def reconstruction_in(
+    scenario: Scenario,
+    out_dir: Path,
+    *,
+    scan_dir: Path | None = None,
+    handeye_path: Path | None = None,
+    rlog: RerunLog | None,
+    progress: bool,
+) -> Reconstructed:
+    """The calibration, the scan and the reconstruction of a run directory, each reused when its
+    fingerprint still matches; reconstruction.ply/.json written."""
+    notes: list[str] = []
+    if handeye_path is not None:
+        handeye = load_handeye(handeye_path)
+        if handeye is None:
+            raise ScanbotError(
+                f"--handeye {handeye_path} is not a handeye.json written by 'scanbot calibrate'"
+            )
+        source = os.path.relpath(handeye_path, out_dir)
+    else:
+        handeye, source = ensure_handeye(
+            scenario, out_dir / "calibration" / "handeye.json", relative_to=out_dir
+        )
+    notes.append(f"hand-eye calibration: {source}")
+
+    if scan_dir is None:
+        scan_dir = out_dir / "scan"
+        existing = read_json(scan_dir / "scan.json")
+        if existing is not None and existing.get("fingerprint") == scenario.scan_fingerprint():
+            notes.append(f"reusing the scan in {scan_dir}")
+        else:
+            if existing is not None:
+                notes.append(f"the scan in {scan_dir} was made with other settings: scanned again")
+            record_scan(scenario, scan_dir, progress=progress)
+    scan = load_scan(scan_dir)
+    if scan.meta.get("fingerprint") != scenario.scan_fingerprint():
+        notes.append(f"the scan in {scan_dir} was made with other scan settings than {scenario.name}")
+
+    fingerprint = _reconstruction_fingerprint(scenario, scan.meta["fingerprint"], handeye)
+    result = reconstruct_scan(
+        scan,
+        handeye,
+        calibration=scenario.calibration,
+        segmentation=scenario.segmentation,
+        reconstruction=scenario.reconstruction,
+        table=scenario.table,
+        handeye_source=source,
+        rlog=rlog,
+    )
+    result.report = {
+        "fingerprint": fingerprint,
+        "scan_dir": os.path.relpath(scan_dir, out_dir),
+        "scenario": scenario.name,
+        "seed": scenario.seed,
+        **result.report,
+    }
+    _write_ply(out_dir / "reconstruction.ply", result)
+    write_json(out_dir / "reconstruction.json", result.report)
+    return Reconstructed(scan, result, notes + result.notes)
+
+
+def _reconstruction_fingerprint(scenario: Scenario, scan_fp: str, handeye: dict) -> str:
+    d = scenario.to_dict()
+    return digest(
+        {
+            "scan": scan_fp,
+            "handeye": handeye.get("fingerprint"),
+            "T_tool_cam": handeye["T_tool_cam"],
+            "segmentation": d["segmentation"],
+            "reconstruction": d["reconstruction"],
+            "use_truth": scenario.calibration.use_truth,
+            "inject_error": d["calibration"]["inject_error"],
+        }
+    )
+
+
+def _write_ply(path: Path, result: ReconstructionResult) -> None:
+    import open3d as o3d
+
+    with atomic_path(path, suffix=".ply") as tmp:
+        if not o3d.io.write_point_cloud(str(tmp), result.reconstruction.to_point_cloud(), write_ascii=False):
+            raise ScanbotError(f"could not write {path}: check the disk and the folder's permissions")

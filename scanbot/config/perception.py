@@ -1,0 +1,48 @@
+"""Specs of the perception stage: colour segmentation and multi-view reconstruction (paper §2.1)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from scanbot.config.schema import SpecError, at_least, non_negative, one_of, param, positive, within
+
+
+@dataclass(frozen=True)
+class SegmentationSpec:
+    """Object segmentation by colour: HSV thresholds (OpenCV ranges: H 0-179, S and V 0-255), or
+    null for the automatic default (Otsu on V, the bright component nearest the image centre)."""
+
+    hsv_low: tuple[int, int, int] | None = None
+    hsv_high: tuple[int, int, int] | None = None
+    min_pixels: int = param(50, at_least(1))
+
+    def check(self) -> None:
+        if (self.hsv_low is None) != (self.hsv_high is None):
+            raise SpecError("hsv_low", "and 'segmentation.hsv_high' must be given together (or both null)")
+        if self.hsv_low is not None:
+            for key, values in (("hsv_low", self.hsv_low), ("hsv_high", self.hsv_high)):
+                if not all(0 <= v <= m for v, m in zip(values, (179, 255, 255), strict=True)):
+                    raise SpecError(key, f"must lie within H 0..179, S 0..255, V 0..255, got {list(values)}")
+
+
+@dataclass(frozen=True)
+class ReconstructionSpec:
+    """Multi-view reconstruction from the keyframes (paper §2.1)."""
+
+    refine: bool = True
+    bilateral_diameter_px: int = param(
+        7, non_negative
+    )  # depth pre-filter (KinectFusion's bilateral); 0 = off
+    bilateral_sigma_depth_m: float = param(0.006, positive)
+    bilateral_sigma_space_px: float = param(3.5, positive)
+    mask_erosion_px: int = param(1, non_negative)
+    icp_inlier_ratio: float = param(0.8, within(0.1, 1))
+    icp_min_improvement: float = param(
+        0.1, within(0, 1, open_hi=True)
+    )  # relative RMSE drop to accept a correction
+    anchor: str = param("mean", one_of("mean", "first"))  # where the ICP-consistent result sits
+    icp_max_iterations: int = param(30, at_least(1))
+    voxel_m: float = param(0.0015, positive)
+    sor_neighbors: int = param(20, at_least(1))
+    sor_std_ratio: float = param(2.0, positive)
+    normal_radius_m: float = param(0.006, positive)

@@ -1,0 +1,64 @@
+"""``scanbot compare``: repeated trials per scenario (and sweep value), resumable; writes trials/,
+summary.csv, table.md and the figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from scanbot.config import Scenario, scenario_from_dict
+from scanbot.errors import ScanbotError
+from scanbot.estimators import parse_estimator_list
+from scanbot.experiments import report
+from scanbot.experiments.plan import parse_sweep, plan_tasks, prepare_output, safe_label
+from scanbot.experiments.runner import run_tasks
+from scanbot.experiments.statistics import summarize
+from scanbot.io import write_text
+from scanbot.stages.calibrate import ensure_handeye
+
+
+def run_compare(
+    scenarios: list[Scenario],
+    out_dir: Path,
+    *,
+    trials: int,
+    workers: int = 2,
+    executor: str = "local",
+    sweep: str | None = None,
+    estimators: list[str] | None = None,
+    progress: bool = True,
+    fusion: list[str] | None = None,
+) -> tuple[list[dict], str]:
+    """Returns the summary rows and the markdown table."""
+    if trials < 1:
+        raise ScanbotError(f"--trials must be at least 1, got {trials}")
+    if workers < 1:
+        raise ScanbotError(f"--workers must be at least 1, got {workers}")
+    if executor not in ("local", "ray"):
+        raise ScanbotError(f"--executor must be 'local' or 'ray', got '{executor}'")
+    names = list(estimators or scenarios[0].estimation.estimators)
+    parse_estimator_list(",".join(names))
+    parsed = parse_sweep(sweep, scenarios[0]) if sweep else None
+    tasks, config = plan_tasks(scenarios, trials, parsed, names, fusion)
+    out_dir = Path(out_dir)
+    prepare_output(out_dir, config)
+    handeyes: dict[str, dict] = {}
+    for task in tasks:  # one calibration per variant, as on a real robot, cached on disk
+        if task["label"] not in handeyes:
+            base = scenario_from_dict({**task["scenario"], "seed": task["scenario"]["seed"] - task["trial"]})
+            path = out_dir / "calibration" / safe_label(task["label"]) / "handeye.json"
+            handeyes[task["label"]], _ = ensure_handeye(base, path, relative_to=out_dir)
+        task["handeye"] = handeyes[task["label"]]
+    results = run_tasks(tasks, out_dir, workers=workers, executor=executor, progress=progress)
+    rows = summarize(results)
+    report.write_csv(rows, out_dir / "summary.csv")
+    table = report.table_markdown(rows)
+    failures = [r for r in results if r["failed"]]
+    if failures:
+        table += f"\n{len(failures)} trial(s) failed:\n" + "\n".join(
+            f"- {r['label']} trial {r['trial']} (seed {r['seed']}): {r['error']}" for r in failures
+        )
+    write_text(out_dir / "table.md", table + "\n")
+    report.plot_histograms(rows, out_dir)
+    if parsed:
+        report.plot_sweep(rows, parsed.key, out_dir)
+    return rows, table

@@ -1,0 +1,102 @@
+"""Views: what one scan frame gives the estimators, computed once and shared by all of them.
+
+A view holds the frame's rgb, depth, intrinsics and the *believed* camera pose T_base_cam
+(FK of the encoder readings composed with the hand-eye transform), and, computed on first use,
+the segmented object cloud with normals in the base frame: exactly the cloud the reconstruction
+fuses for that frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from scanbot.config import ReconstructionSpec, SegmentationSpec
+from scanbot.geometry.camera import Intrinsics
+from scanbot.kinematics import ur5
+from scanbot.perception.reconstruct import segment_and_backproject
+from scanbot.sim.scan import Frame
+
+
+@dataclass
+class ObjectCloud:
+    """A segmented object cloud in the base frame: one view's, or the reconstruction's."""
+
+    points_base: np.ndarray  # (N, 3) metres
+    normals_base: np.ndarray  # (N, 3) unit, outward
+    frames: list[int] = field(default_factory=list)  # the scan frames it comes from
+
+
+class View:
+    """One frame as the estimators see it; ``cloud`` is None when the segmentation is empty."""
+
+    def __init__(
+        self,
+        frame: Frame,
+        *,
+        intrinsics: Intrinsics,
+        T_tool_cam: np.ndarray,
+        segmentation: SegmentationSpec,
+        reconstruction: ReconstructionSpec,
+    ) -> None:
+        self.index = frame.index
+        self.time_s = frame.time_s
+        self.rgb = frame.rgb
+        self.depth_m = frame.depth_m
+        self.intrinsics = intrinsics
+        self.T_base_cam = ur5().fk(frame.joints_rad) @ T_tool_cam
+        self._segmentation = segmentation
+        self._reconstruction = reconstruction
+
+    @cached_property
+    def cloud(self) -> ObjectCloud | None:
+        seen = segment_and_backproject(
+            self.rgb,
+            self.depth_m,
+            self.T_base_cam,
+            intr=self.intrinsics,
+            spec=self._reconstruction,
+            segmentation=self._segmentation,
+        )
+        if seen is None:
+            return None
+        pcd = seen[3]
+        return ObjectCloud(np.asarray(pcd.points), np.asarray(pcd.normals), [self.index])
+
+
+class ViewSource:
+    """Views of a scan's frames. Views of ``keep`` (the keyframes, which several estimators and
+    strategies share) are built once and kept; others are built on demand and not held, so a
+    pass over 140 frames does not hold 140 images."""
+
+    def __init__(
+        self,
+        scan,
+        *,
+        T_tool_cam: np.ndarray,
+        segmentation: SegmentationSpec,
+        reconstruction: ReconstructionSpec,
+        loaded: dict[int, Frame] | None = None,
+        keep: set[int] | None = None,
+    ) -> None:
+        self.scan = scan
+        self._args = {
+            "intrinsics": scan.intrinsics,
+            "T_tool_cam": T_tool_cam,
+            "segmentation": segmentation,
+            "reconstruction": reconstruction,
+        }
+        self._loaded = dict(loaded or {})
+        self._keep = set(keep or ())
+        self._views: dict[int, View] = {}
+
+    def view(self, index: int) -> View:
+        if index in self._views:
+            return self._views[index]
+        frame = self._loaded.get(index) or self.scan.load_frame(index)
+        view = View(frame, **self._args)
+        if index in self._keep:
+            self._views[index] = view
+        return view

@@ -1,0 +1,84 @@
+"""Result entries: an estimate judged against the ground truth (the entries of results.json), the
+results payload, and the printed table."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scanbot.estimators import Estimate, ModelCloud
+from scanbot.evaluation.metrics import pose_errors
+
+RESULTS_FORMAT = "scanbot-results/1"
+NO_ERRORS = {
+    "T_base_obj": None,
+    "rot_err_deg": None,
+    "trans_err_mm": None,
+    "add_mm": None,
+    "add_s_mm": None,
+    "mssd_mm": None,
+    "success": False,
+}
+
+
+@dataclass(frozen=True)
+class Truth:
+    """What estimates are judged against: the true pose T_base_obj, the model (its points for
+    ADD/ADD-S/MSSD) and its symmetries (T_obj_obj', identity first)."""
+
+    T_base_obj: np.ndarray
+    model: ModelCloud
+    symmetries: list[np.ndarray]
+
+    @classmethod
+    def of(cls, T_base_obj: np.ndarray, model: ModelCloud) -> Truth:
+        return cls(np.asarray(T_base_obj), model, model.info.symmetries())
+
+
+def entry(estimate: Estimate, truth: Truth, *, frames: list[int], points: int) -> dict:
+    """One results.json entry: the estimate, its errors (or why there is none) and its details.
+    ``frames`` are the scan frames it used, ``points`` the object points it saw (0 for images)."""
+    out = {
+        "T_base_obj_gt": truth.T_base_obj.tolist(),
+        "time_s": estimate.time_s,
+        "frames": list(frames),
+        "points": points,
+        "candidates": len(estimate.candidates),
+    }
+    if estimate.best is None:
+        out.update(NO_ERRORS, no_estimate_reason=estimate.no_estimate_reason)
+    else:
+        out["T_base_obj"] = estimate.best.tolist()
+        out["score"] = estimate.candidates[0][1]
+        errors = pose_errors(
+            estimate.best,
+            truth.T_base_obj,
+            points_obj=truth.model.vertices,
+            symmetries=truth.symmetries,
+            diameter_m=truth.model.info.diameter_m,
+        )
+        out.update(errors.to_dict())
+    out["details"] = estimate.details
+    return out
+
+
+def results_table(payload: dict) -> str:
+    """The printed summary: one row per estimator and mode, fusion strategies as +name."""
+    head = (
+        f"{'estimator':<10}{'mode':<8}{'rot err deg':>12}{'trans err mm':>14}{'ADD-S mm':>10}"
+        f"{'success':>9}{'time ms':>9}"
+    )
+    rows = [head, "-" * len(head)]
+    for name, modes in payload["estimators"].items():
+        flat = {k: v for k, v in modes.items() if k != "fusion"}
+        flat.update({f"+{k}": v for k, v in modes.get("fusion", {}).items()})
+        for mode, r in flat.items():
+            if r["T_base_obj"] is None:
+                rows.append(f"{name:<10}{mode:<8}  no estimate: {r['no_estimate_reason']}")
+                continue
+            rows.append(
+                f"{name:<10}{mode:<8}{r['rot_err_deg']:>12.3f}{r['trans_err_mm']:>14.3f}{r['add_s_mm']:>10.3f}"
+                f"{'yes' if r['success'] else 'no':>9}{r['time_s'] * 1000:>9.1f}"
+            )
+    return "\n".join(rows)

@@ -1,0 +1,98 @@
+"""The estimation stage through its registries: a plug-in estimator and a plug-in fusion
+strategy, each one file and one registry entry, run like the built-in ones."""
+
+import importlib
+
+import numpy as np
+import pytest
+
+from scanbot.config import ESTIMATOR_SPECS, FUSION_SPECS, with_setting
+from scanbot.estimators import ESTIMATORS, register
+from scanbot.fusion import STRATEGIES
+from scanbot.fusion.base import register as register_strategy
+from scanbot.stages.estimate import EstimationSetup, estimate_all
+from scanbot.stages.reconstruct import reconstruct_scan
+from scanbot.stages.scan import capture_scan
+from tests.conftest import tiny_scenario
+
+SMALL = {"width": 320, "height": 240, "fx": 285.15, "fy": 285.15}
+
+
+@pytest.fixture
+def plugins():
+    """Import the plug-ins (their decorators register them); unregister them afterwards so that
+    other tests see the built-in registries only."""
+    centroid = importlib.import_module("tests.plugins.centroid")
+    best_view = importlib.import_module("tests.plugins.best_view")
+    if "centroid" not in ESTIMATORS:  # imported by an earlier test, then unregistered
+        register(centroid.CentroidEstimator)
+        register_strategy(best_view.BestViewFusion)
+    yield
+    for table in (ESTIMATORS, ESTIMATOR_SPECS):
+        table.pop("centroid", None)
+    for table in (STRATEGIES, FUSION_SPECS):
+        table.pop("best_view", None)
+
+
+@pytest.fixture(scope="module")
+def scanned():
+    scenario = tiny_scenario(
+        camera=SMALL,
+        objects=[{"model": "pvc_tee", "rpy_deg": [0.0, 0.0, 25.0]}],
+        trajectory={"frames": 6, "keyframes": 3},
+        calibration={"use_truth": True},
+    )
+    scan = capture_scan(scenario)
+    T = scan.meta["T_tool_cam_true"]
+    rec = reconstruct_scan(
+        scan,
+        {"T_tool_cam": T, "T_tool_cam_true": T},
+        calibration=scenario.calibration,
+        segmentation=scenario.segmentation,
+        reconstruction=scenario.reconstruction,
+        table=scenario.table,
+    )
+    return scenario, scan, rec
+
+
+def test_a_plugin_estimator_and_strategy_run_like_the_built_in_ones(plugins, scanned):
+    base, scan, rec = scanned
+    scenario = with_setting(base, "estimation.estimators", ["centroid"])
+    scenario = with_setting(scenario, "estimation.fusion", ["ransac", "best_view"])
+    scenario = with_setting(scenario, "estimators.centroid.yaw_deg", 25.0)  # its spec is a scenario section
+    results = estimate_all(scan, rec, EstimationSetup.of(scenario))
+    entries = results["centroid"]
+    assert set(entries) == {"single", "multi", "fusion"} and set(entries["fusion"]) == {"ransac", "best_view"}
+    assert entries["single"]["frames"] == [scan.keyframes[1]]
+    assert entries["multi"]["frames"] == [s.index for s in rec.reconstruction.steps]
+    diameter_mm = 1000 * 0.15  # the tee is about 150 mm across
+    for entry in (entries["single"], entries["multi"], entries["fusion"]["best_view"]):
+        # the yaw is the truth's: no rotation error; the centroid of the seen surface is near the centre
+        assert entry["rot_err_deg"] == pytest.approx(0.0, abs=1e-6)
+        assert entry["trans_err_mm"] < 0.25 * diameter_mm
+    assert entries["fusion"]["best_view"]["details"]["frames"][0] in scan.keyframes
+    # its parameter is validated like any other
+    with pytest.raises(Exception, match=r"'estimators.centroid.yaw_deg' must be within \[-180, 180\]"):
+        with_setting(scenario, "estimators.centroid.yaw_deg", 400.0)
+
+
+def test_unregistered_names_are_refused_by_the_scenario(scanned):
+    base, _, _ = scanned
+    with pytest.raises(Exception, match="names unknown estimators centroid: choose from pca, ppf, line2d"):
+        with_setting(base, "estimation.estimators", ["centroid"])
+    with pytest.raises(
+        Exception, match="unknown key 'estimators.centroid.yaw_deg'; valid keys in estimators: pca, ppf"
+    ):
+        with_setting(base, "estimators.centroid.yaw_deg", 1.0)
+
+
+def test_single_view_is_one_of_the_per_view_estimates(scanned):
+    scenario, scan, rec = scanned
+    scenario = with_setting(scenario, "estimation.estimators", ["pca"])
+    scenario = with_setting(scenario, "estimation.fusion", [])
+    results = estimate_all(scan, rec, EstimationSetup.of(scenario))
+    assert set(results["pca"]) == {"single", "multi"}
+    again = with_setting(scenario, "estimation.single_frame", scan.keyframes[1])
+    same = estimate_all(scan, rec, EstimationSetup.of(again))
+    assert same["pca"]["single"]["T_base_obj"] == results["pca"]["single"]["T_base_obj"]
+    assert np.isfinite(results["pca"]["multi"]["rot_err_deg"])
