@@ -32,7 +32,9 @@ def cache_dir() -> Path:
     return Path(os.environ.get("SCANBOT_CACHE_DIR", Path.home() / ".cache" / "scanbot"))
 
 
-def _temporary_name(path: Path, suffix: str = "") -> Path:
+def temporary_path(path: Path, suffix: str = "") -> Path:
+    """The hidden name beside ``path`` that its content is written to before the rename."""
+    path = Path(path)
     return path.with_name(f".{path.name}.tmp-{os.getpid()}{suffix}")
 
 
@@ -43,7 +45,7 @@ def atomic_path(path: Path, *, suffix: str = "") -> Iterator[Path]:
     (``.ply``, ``.npz``)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _temporary_name(path, suffix)
+    tmp = temporary_path(path, suffix)
     try:
         yield tmp
     except BaseException:
@@ -58,7 +60,7 @@ def atomic_path(path: Path, *, suffix: str = "") -> Iterator[Path]:
 def replace_path(src: Path, dst: Path) -> None:
     """Move ``src`` (a file or a completed folder) onto ``dst``, replacing what is there."""
     if Path(dst).is_dir() and not Path(dst).is_symlink():
-        old = _temporary_name(Path(dst), ".old")
+        old = temporary_path(Path(dst), ".old")
         os.replace(dst, old)
         os.replace(src, dst)
         shutil.rmtree(old, ignore_errors=True)

@@ -14,7 +14,6 @@ never leaves a directory that looks finished.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -25,7 +24,7 @@ import numpy as np
 
 from scanbot.errors import ScanError
 from scanbot.geometry.camera import Intrinsics
-from scanbot.io import replace_path, write_json
+from scanbot.io import replace_path, temporary_path, write_json
 from scanbot.sim.scan import Frame
 
 SCAN_FORMAT = "scanbot-scan/1"
@@ -68,7 +67,7 @@ class ScanWriter:
     def __init__(self, out_dir: Path, *, header: dict) -> None:
         self.out_dir = Path(out_dir)
         self.out_dir.parent.mkdir(parents=True, exist_ok=True)
-        self.staging = self.out_dir.with_name(f".{self.out_dir.name}.partial-{os.getpid()}")
+        self.staging = temporary_path(self.out_dir, ".partial")
         shutil.rmtree(self.staging, ignore_errors=True)
         for sub in ("rgb", "depth", "mask"):
             (self.staging / sub).mkdir(parents=True)

@@ -24,6 +24,7 @@ from rerun.urdf import UrdfTree
 
 from scanbot.geometry.camera import Intrinsics
 from scanbot.geometry.se3 import transform_points
+from scanbot.io import replace_path, temporary_path
 from scanbot.robot_description import JOINT_NAMES, cmeel_prefix, urdf_text_for_rerun
 
 BASE_FRAME = "base_link"
@@ -46,7 +47,7 @@ class RerunLog:
     def __init__(self, path: Path, *, recording_name: str = "scanbot") -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
+        self._tmp = temporary_path(self.path)
         # a fresh id per recording: two runs of one scenario open side by side, not merged
         self.rec = rr.RecordingStream("scanbot", recording_id=str(uuid.uuid4()))
         self.rec.send_recording_name(recording_name)
@@ -57,7 +58,7 @@ class RerunLog:
         self.rec.flush()
         self.rec.disconnect()
         if keep:
-            os.replace(self._tmp, self.path)
+            replace_path(self._tmp, self.path)
         else:
             self._tmp.unlink(missing_ok=True)
 
