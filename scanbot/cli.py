@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 EXIT_BAD_INPUT = 2
@@ -242,12 +243,19 @@ COMMANDS = {
 }
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"warning: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    from scanbot.errors import ScanbotError
+    from scanbot.errors import ScanbotError, ScanbotWarning
 
     try:
-        return COMMANDS[args.command](args)
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", ScanbotWarning)
+            warnings.showwarning = _show_warning
+            return COMMANDS[args.command](args)
     except ScanbotError as exc:
         print(f"scanbot: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -12,6 +12,7 @@ from scanbot.config import Scenario, to_yaml
 from scanbot.errors import ScanbotError
 from scanbot.estimators import parse_estimator_list
 from scanbot.io import atomic_path, claim_dir, claim_result_dir, digest, read_json, write_json
+from scanbot.models import check_models
 from scanbot.scan_io import load_scan
 from scanbot.stages.calibrate import ensure_handeye, run_calibration
 from scanbot.stages.estimate import EstimationSetup, estimate_all, results_payload
@@ -27,6 +28,11 @@ def config(scenario: Scenario) -> str:
     return to_yaml(scenario)
 
 
+def check_scenario_models(scenario: Scenario) -> None:
+    """The catalogue check every command runs before any work (scanbot.models.check_models)."""
+    check_models([o.model for o in scenario.objects])
+
+
 def scan(
     scenario: Scenario, out_dir: Path, *, rerun_path: Path | None = None, progress: bool = True
 ) -> ScanSummary:
@@ -34,6 +40,7 @@ def scan(
     the same scan)."""
     out_dir = Path(out_dir)
     claim_result_dir(out_dir, marker="scan.json", fingerprint=scenario.scan_fingerprint(), what="scan")
+    check_scenario_models(scenario)
     with optional_recording(rerun_path, "scan", scenario) as rlog:
         return record_scan(scenario, out_dir, rlog=rlog, progress=progress)
 
@@ -70,6 +77,7 @@ def reconstruct(
     reconstruction.ply/.json. Returns the report and the notes."""
     out_dir = Path(out_dir)
     claim_dir(out_dir, owned=RUN_ENTRIES, what="reconstruction")
+    check_scenario_models(scenario)
     with optional_recording(rerun_path, "reconstruct", scenario) as rlog:
         done = reconstruction_in(
             scenario, out_dir, scan_dir=scan_dir, handeye_path=handeye_path, rlog=rlog, progress=progress
@@ -93,6 +101,7 @@ def run(
         parse_estimator_list(",".join(estimators))  # unknown names fail before any work
     out_dir = Path(out_dir)
     claim_dir(out_dir, owned=RUN_ENTRIES, what="run")
+    check_scenario_models(scenario)
     with optional_recording(rerun_path, "run", scenario) as rlog:
         done = reconstruction_in(scenario, out_dir, rlog=rlog, progress=progress)
         results = estimate_all(

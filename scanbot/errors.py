@@ -36,6 +36,11 @@ class ReconstructionError(ScanbotError):
     """No usable object points in any keyframe."""
 
 
+class ScanbotWarning(UserWarning):
+    """Something the user should know and can fix, though the work goes on (a model fixed up on
+    load, a value computed for them); the CLI prints it as one 'warning:' line."""
+
+
 def parse_name_list(text: str, known, what: str) -> list[str]:
     """Comma-separated names, each one of ``known``; ``what`` names the kind in the message
     (e.g. "estimator(s)")."""

@@ -3,6 +3,12 @@
 BOP stores meshes and every length in millimetres; this module converts to metres at load time, so
 the rest of scanbot sees metres only. An entry may name its mesh with ``file`` (STL, OBJ or PLY,
 relative to the catalogue folder); without it the mesh is ``<name>.ply``.
+
+The catalogue protects its users: ``check_models`` runs when a command starts, before any work,
+and answers every classic mistake clearly (a mesh or models_info.json in metres, a truncated
+file, fields that disagree with the mesh). An entry is parsed only when it is used, so a broken
+entry never blocks another model; a missing diameter or extent is computed from the mesh; an
+inside-out mesh is turned right with a warning. The model frame is the user's: any origin works.
 """
 
 from __future__ import annotations
@@ -10,18 +16,24 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import struct
+import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 import trimesh
+from scipy.spatial.distance import pdist
 
-from scanbot.errors import ModelError
+from scanbot.errors import ModelError, ScanbotWarning
 from scanbot.geometry.symmetry import symmetry_transforms
 
 MM_TO_M = 1e-3
 MESH_SUFFIXES = (".ply", ".stl", ".obj")
+PLAUSIBLE_DIAMETER_MM = (5.0, 1000.0)  # a table-top object
+AGREEMENT = 0.01  # models_info.json and the mesh agree within 1 %
+EXTENT_FIELDS = ("min_x", "min_y", "min_z", "size_x", "size_y", "size_z")
 
 
 def models_dir() -> Path:
@@ -45,8 +57,14 @@ class ModelInfo:
     symmetries_discrete: tuple[np.ndarray, ...]
     symmetries_continuous: tuple[tuple[np.ndarray, np.ndarray], ...]
 
+    @property
+    def centre_m(self) -> np.ndarray:
+        """The bounding-box centre in the model frame (where scans aim; BOP's model origin)."""
+        return np.asarray(self.min_m) + 0.5 * np.asarray(self.size_m)
+
     def symmetries(self) -> list[np.ndarray]:
-        """Every symmetry transform T_obj_obj' (identity first), continuous ones sampled."""
+        """Every symmetry transform T_obj_obj' (identity first), continuous ones discretized as
+        the BOP toolkit does."""
         return symmetry_transforms(self.symmetries_discrete, self.symmetries_continuous)
 
     def file_hash(self) -> str:
@@ -54,9 +72,7 @@ class ModelInfo:
         return hashlib.sha256(self.mesh_path.read_bytes()).hexdigest()
 
 
-def load_catalog(directory: Path | None = None) -> dict[str, ModelInfo]:
-    """Read models_info.json of ``directory`` (default: models_dir()) into ModelInfo entries."""
-    directory = Path(directory) if directory is not None else models_dir()
+def _read_info(directory: Path) -> tuple[dict, Path]:
     info_path = directory / "models_info.json"
     if not info_path.is_file():
         raise ModelError(
@@ -65,24 +81,65 @@ def load_catalog(directory: Path | None = None) -> dict[str, ModelInfo]:
         )
     try:
         raw = json.loads(info_path.read_text())
-    except json.JSONDecodeError as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ModelError(f"{info_path} is not valid JSON ({exc})") from None
     if not isinstance(raw, dict):
         raise ModelError(f"{info_path} must map model names to BOP entries")
-    return {name: _parse_entry(name, entry, directory, info_path) for name, entry in raw.items()}
+    return raw, info_path
 
 
-def _parse_entry(name: str, entry: dict, directory: Path, info_path: Path) -> ModelInfo:
+def model_names(directory: Path | None = None) -> list[str]:
+    """The catalogue's model names (entries are not parsed)."""
+    return sorted(_read_info(Path(directory) if directory is not None else models_dir())[0])
+
+
+def load_catalog(directory: Path | None = None) -> dict[str, ModelInfo]:
+    """Every entry of models_info.json of ``directory`` (default: models_dir()) as ModelInfo."""
+    return {name: get_model(name, directory) for name in model_names(directory)}
+
+
+def get_model(name: str, directory: Path | None = None) -> ModelInfo:
+    """One catalogue entry by name; unknown names list the known ones. Only this entry is
+    parsed: a broken entry elsewhere in models_info.json does not matter here."""
+    directory = Path(directory) if directory is not None else models_dir()
+    raw, info_path = _read_info(directory)
+    if name not in raw:
+        raise ModelError(
+            f"unknown object model '{name}': known models are {', '.join(sorted(raw))} "
+            f"(add a mesh and an entry to {info_path})"
+        )
+    return _parse_entry(name, raw[name], directory, info_path, list(raw).index(name) + 1)
+
+
+def _number(entry: dict, key: str, where: str) -> float | None:
+    if key not in entry:
+        return None
+    value = entry[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise ModelError(f"{where}: '{key}' must be a finite number in mm, got {value!r}")
+    return float(value)
+
+
+def _parse_entry(name: str, entry: dict, directory: Path, info_path: Path, position: int) -> ModelInfo:
     where = f"{info_path} entry '{name}'"
     if not isinstance(entry, dict):
         raise ModelError(f"{where} must be a mapping of BOP fields")
-    required = ("diameter", "min_x", "min_y", "min_z", "size_x", "size_y", "size_z")
-    missing = [k for k in required if k not in entry]
-    if missing:
-        raise ModelError(f"{where} lacks {', '.join(missing)} (BOP models_info fields, in mm)")
     mesh_path = directory / entry.get("file", f"{name}.ply")
     if mesh_path.suffix.lower() not in MESH_SUFFIXES:
         raise ModelError(f"{where}: mesh '{mesh_path.name}' must be one of {', '.join(MESH_SUFFIXES)}")
+    values = {k: _number(entry, k, where) for k in ("diameter", *EXTENT_FIELDS)}
+    missing = [k for k, v in values.items() if v is None]
+    if missing:  # computed from the mesh, as BOP's calc_model_info does
+        mesh = load_mesh_file(mesh_path)
+        measured = _measure_mm(mesh)
+        for k in missing:
+            values[k] = measured[k]
+        warnings.warn(
+            f"{where} has no {', '.join(missing)}: computed from the mesh "
+            f"({', '.join(f'{k} {measured[k]:.1f} mm' for k in missing)}); add them to models_info.json",
+            ScanbotWarning,
+            stacklevel=3,
+        )
     try:
         discrete = tuple(_sym_matrix(s) for s in entry.get("symmetries_discrete", []))
         continuous = tuple(
@@ -98,11 +155,11 @@ def _parse_entry(name: str, entry: dict, directory: Path, info_path: Path) -> Mo
         ) from None
     return ModelInfo(
         name=name,
-        obj_id=int(entry.get("obj_id", 0)),
+        obj_id=int(entry.get("obj_id", position)),
         mesh_path=mesh_path,
-        diameter_m=float(entry["diameter"]) * MM_TO_M,
-        min_m=tuple(float(entry[k]) * MM_TO_M for k in ("min_x", "min_y", "min_z")),
-        size_m=tuple(float(entry[k]) * MM_TO_M for k in ("size_x", "size_y", "size_z")),
+        diameter_m=values["diameter"] * MM_TO_M,
+        min_m=tuple(values[k] * MM_TO_M for k in ("min_x", "min_y", "min_z")),
+        size_m=tuple(values[k] * MM_TO_M for k in ("size_x", "size_y", "size_z")),
         symmetries_discrete=discrete,
         symmetries_continuous=continuous,
     )
@@ -114,36 +171,174 @@ def _sym_matrix(flat: list) -> np.ndarray:
     return T
 
 
-def get_model(name: str, directory: Path | None = None) -> ModelInfo:
-    """Look a model up by name; unknown names list the known ones."""
-    catalog = load_catalog(directory)
-    if name not in catalog:
-        raise ModelError(
-            f"unknown object model '{name}': known models are {', '.join(sorted(catalog))} "
-            f"(add a mesh and an entry to {Path(directory or models_dir()) / 'models_info.json'})"
-        )
-    return catalog[name]
+def diameter(vertices: np.ndarray) -> float:
+    """The largest distance between two vertices (over the convex hull: the same value)."""
+    points = np.asarray(vertices, float)
+    if len(points) > 50:
+        try:
+            points = trimesh.convex.convex_hull(points).vertices
+        except Exception:  # noqa: BLE001 - a degenerate (flat) point set: all points it is
+            pass
+    return float(pdist(points).max()) if len(points) > 1 else 0.0
+
+
+def _measure_mm(mesh_mm: trimesh.Trimesh) -> dict[str, float]:
+    lo, hi = mesh_mm.bounds
+    return {
+        "diameter": diameter(mesh_mm.vertices),
+        **dict(zip(("min_x", "min_y", "min_z"), map(float, lo), strict=True)),
+        **dict(zip(("size_x", "size_y", "size_z"), map(float, hi - lo), strict=True)),
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# Meshes
 
 
 def load_mesh(info: ModelInfo) -> trimesh.Trimesh:
     """The model's triangle mesh in metres, in the model frame."""
-    return _load_mesh_cached(
-        str(info.mesh_path), info.mesh_path.stat().st_mtime_ns if info.mesh_path.exists() else 0
-    ).copy()
+    mesh = load_mesh_file(info.mesh_path).copy()
+    mesh.apply_scale(MM_TO_M)
+    return mesh
 
 
-@lru_cache(maxsize=16)
-def _load_mesh_cached(path: str, _mtime_ns: int) -> trimesh.Trimesh:
+def load_mesh_file(path: Path) -> trimesh.Trimesh:
+    """A mesh file as written (mm), read once per file version; an inside-out mesh is turned
+    right (``check_models`` says so)."""
+    return _load(path)[0]
+
+
+def _load(path: Path) -> tuple[trimesh.Trimesh, bool]:
+    path = Path(path)
+    return _load_mesh_cached(str(path), path.stat().st_mtime_ns if path.exists() else 0)
+
+
+@lru_cache(maxsize=32)
+def _load_mesh_cached(path: str, _mtime_ns: int) -> tuple[trimesh.Trimesh, bool]:
+    """The mesh and whether it was inside out."""
     p = Path(path)
     if not p.is_file():
         raise ModelError(f"mesh file {p} is missing: restore it or fix 'file' in models_info.json")
+    truncated = _truncated_stl(p)
+    if truncated:
+        raise ModelError(f"mesh file {p} cannot be read (truncated?): {truncated}; export it again")
     try:
         mesh = trimesh.load_mesh(p, process=False)
     except Exception as exc:  # trimesh raises many types for unreadable files
         raise ModelError(
-            f"mesh file {p} cannot be read ({exc}); export it again as STL, OBJ or PLY"
+            f"mesh file {p} cannot be read (truncated?) ({type(exc).__name__}: {exc}); export it again as STL, OBJ or PLY"
         ) from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise ModelError(f"mesh file {p} holds no triangles; export it again as a triangle mesh")
-    mesh.apply_scale(MM_TO_M)
-    return mesh
+        raise ModelError(
+            f"mesh file {p} holds no triangles (truncated, or a point cloud?); export it again as a triangle mesh"
+        )
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise ModelError(f"mesh file {p} has non-finite vertices; export it again")
+    inside_out = bool(mesh.volume < 0)  # faces wound clockwise seen from outside: normals point inward
+    if inside_out:
+        mesh.invert()
+    return mesh, inside_out
+
+
+def _truncated_stl(path: Path) -> str | None:
+    """Why a binary STL is shorter than its header says, or None."""
+    if path.suffix.lower() != ".stl":
+        return None
+    data = path.read_bytes()
+    if data[:5].lower() == b"solid" and b"facet" in data[:512]:  # ASCII
+        return None if b"endsolid" in data[-512:] else "the ASCII STL has no 'endsolid'"
+    if len(data) < 84:
+        return f"{len(data)} bytes, shorter than a binary STL header (84)"
+    (count,) = struct.unpack("<I", data[80:84])
+    expected = 84 + 50 * count
+    if len(data) < expected:
+        return f"the header promises {count} triangles ({expected} bytes), the file has {len(data)} bytes"
+    return None
+
+
+# ---------------------------------------------------------------------------------------------
+# The check every command runs before any work
+
+
+def _plausible(diameter_mm: float) -> bool:
+    lo, hi = PLAUSIBLE_DIAMETER_MM
+    return lo <= diameter_mm <= hi
+
+
+def check_models(names: list[str], directory: Path | None = None) -> None:
+    """Check the named models before any work: each mesh loads and agrees with its
+    models_info.json entry within 1 % (diameter and extents), and is table-top sized. Raises
+    ModelError naming the likely mistake (units, above all); warns of a mesh turned right."""
+    for name in dict.fromkeys(names):
+        info = get_model(name, directory)
+        mesh_mm, inside_out = _load(info.mesh_path)
+        if inside_out:
+            warnings.warn(
+                f"mesh file {info.mesh_path} is inside out (its faces wind clockwise seen from outside, so "
+                "its normals point inward): scanbot turned it right; fix the file's winding to silence this",
+                ScanbotWarning,
+                stacklevel=2,
+            )
+        measured = _measure_mm(mesh_mm)
+        said = info.diameter_m / MM_TO_M
+        seen = measured["diameter"]
+        lo, hi = PLAUSIBLE_DIAMETER_MM
+        where = str(info.mesh_path.parent / "models_info.json")
+        if abs(said - seen) > AGREEMENT * max(said, seen):
+            if _plausible(seen) and not _plausible(said):
+                raise ModelError(
+                    f"{where} says {name} is {said:.4g} mm across, the mesh is {seen:.4g} mm: "
+                    "models_info.json must be in mm (BOP units)"
+                )
+            if _plausible(said) and not _plausible(seen):
+                hint = " (is it in metres? scale it by 1000)" if seen < lo else " (is it in micrometres?)"
+                raise ModelError(
+                    f"the mesh of {name} ({info.mesh_path.name}) is {seen:.4g} mm across, {where} says "
+                    f"{said:.4g} mm: the mesh must be in mm{hint}"
+                )
+            raise ModelError(
+                f"{where} says {name} is {said:.4g} mm across, the mesh is {seen:.4g} mm: fix 'diameter' "
+                "(BOP: the largest distance between two vertices, in mm)"
+            )
+        if not _plausible(seen):
+            unit = "metres" if seen < lo else "micrometres"
+            raise ModelError(
+                f"{name} is {seen:.4g} mm across (mesh and models_info.json agree): a table-top object "
+                f"is {lo:g}-{hi:g} mm; BOP models are in mm, are these in {unit}?"
+            )
+        stated = dict(zip(EXTENT_FIELDS, [v / MM_TO_M for v in (*info.min_m, *info.size_m)], strict=True))
+        for key in EXTENT_FIELDS:
+            if abs(stated[key] - measured[key]) > AGREEMENT * seen:
+                raise ModelError(
+                    f"{where}: '{key}' of {name} is {stated[key]:.4g} mm, the mesh's is {measured[key]:.4g} mm: "
+                    "fix it (BOP: the mesh's bounding box, in mm)"
+                )
+        _check_symmetries(info, mesh_mm, where)
+
+
+def _check_symmetries(info: ModelInfo, mesh_mm: trimesh.Trimesh, where: str) -> None:
+    """Each declared symmetry maps the surface onto itself within 1 % of the diameter."""
+    import open3d as o3d  # only here: the catalogue is otherwise light to import
+
+    samples, _ = trimesh.sample.sample_surface_even(mesh_mm, 200, seed=0)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(np.asarray(mesh_mm.vertices), dtype=o3d.core.float32),
+        o3d.core.Tensor(np.asarray(mesh_mm.faces), dtype=o3d.core.uint32),
+    )
+    checks = [(f"symmetries_discrete[{i}]", S) for i, S in enumerate(info.symmetries_discrete)]
+    for i, (axis, offset) in enumerate(info.symmetries_continuous):
+        for angle in (0.7, 2.1, 4.0):
+            R = trimesh.transformations.rotation_matrix(angle, axis)[:3, :3]
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = R, offset - R @ offset
+            checks.append((f"symmetries_continuous[{i}] (at {np.degrees(angle):.0f} deg)", T))
+    limit_mm = AGREEMENT * info.diameter_m / MM_TO_M
+    for label, S in checks:
+        moved = np.asarray(samples) @ S[:3, :3].T + S[:3, 3] / MM_TO_M
+        dist = scene.compute_distance(o3d.core.Tensor(moved, dtype=o3d.core.float32)).numpy()
+        if dist.max() > limit_mm:
+            raise ModelError(
+                f"{where}: {label} of {info.name} moves its surface up to {dist.max():.3g} mm off itself "
+                f"(more than 1 % of the diameter): fix it (T_obj_obj' in mm, about the model's own origin)"
+            )

@@ -65,8 +65,11 @@ def test_a_user_added_stl_works_without_code_changes(tmp_path, monkeypatch):
 
 def test_bad_catalogue_entries(tmp_path):
     (tmp_path / "models_info.json").write_text(json.dumps({"thing": {"diameter": 1.0}}))
-    with pytest.raises(ModelError, match="lacks min_x"):
+    with pytest.raises(ModelError, match="thing.ply is missing"):  # the extents would come from it
         load_catalog(tmp_path)
+    (tmp_path / "models_info.json").write_text(json.dumps({"thing": {"diameter": "wide"}}))
+    with pytest.raises(ModelError, match="'diameter' must be a finite number in mm, got 'wide'"):
+        get_model("thing", tmp_path)
     (tmp_path / "models_info.json").write_text("{not json")
     with pytest.raises(ModelError, match="not valid JSON"):
         load_catalog(tmp_path)

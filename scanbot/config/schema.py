@@ -258,8 +258,8 @@ def _coerce(tp: Any, value: Any, key: str, source: str) -> Any:
             raise ConfigError(f"{source}: '{key}' must be an integer, got {value!r}")
         return value
     if tp is float:
-        if isinstance(value, str) and _non_finite(value):
-            raise ConfigError(f"{source}: '{key}' must be a finite number, got {value!r}")
+        if isinstance(value, str):  # YAML 1.1 reads 1e-4 (no dot) as a string
+            value = _number_text(value, key, source)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{source}: '{key}' must be a number, got {value!r}")
         if not math.isfinite(value):
@@ -272,12 +272,16 @@ def _coerce(tp: Any, value: Any, key: str, source: str) -> Any:
     raise TypeError(f"unsupported schema type {tp} for {key}")  # a schema bug, not user input
 
 
-def _non_finite(text: str) -> bool:
-    """``nan``, ``inf``, ``-Infinity``...: what a user means as a non-finite number."""
+def _number_text(text: str, key: str, source: str) -> float | str:
+    """A number written as text (``1e-4``, which YAML 1.1 leaves a string), else the text itself
+    (refused by the type check); ``nan`` and ``inf`` are refused here."""
     try:
-        return not math.isfinite(float(text))
+        number = float(text)
     except ValueError:
-        return False
+        return text
+    if not math.isfinite(number):
+        raise ConfigError(f"{source}: '{key}' must be a finite number, got {text!r}")
+    return number
 
 
 def spec_fields(cls: type, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field, type]]:

@@ -2,8 +2,9 @@
 from the matched template (line2d_library.py) and the frame's depth.
 
 Per frame: match, then for the best matches: rotation from the template (corrected for the
-object's position off the optical axis), translation from the match's 2D position and the
-frame's depth under the template mask; optionally ICP on the frame's segmented cloud. Scores are
+object's position off the optical axis), the bounding-box centre from the match's 2D position and
+the frame's depth under the template mask, and the model origin from the centre (any origin
+works); optionally ICP on the frame's segmented cloud. Scores are
 the similarities / 100. The multi-view estimate is the RANSAC fusion of every frame's estimates
 (the paper's §2.2): ``multi_view = "ransac"``.
 Parameters: the scenario's ``estimators.line2d`` (scanbot.config.Line2DSpec).
@@ -68,11 +69,12 @@ def match_frame(
         valid = region[sub & (region > 0)]
         if valid.size < 10:
             continue
-        z = float(np.median(valid)) + float(lib.depth_offset_m[t])
-        u, v = x + lib.origin_px[t, 0], y + lib.origin_px[t, 1]
+        z = float(np.median(valid)) + float(lib.anchor_depth_offset_m[t])  # the centre's depth
+        u, v = x + lib.anchor_px[t, 0], y + lib.anchor_px[t, 1]
         ray = K_inv @ np.array([u, v, 1.0])
         R = _ray_rotation(ray) @ lib.R_cam_obj[t]
-        out.append(FrameMatch(t, x, y, float(m.similarity), make_T(R, ray * z)))
+        # the centre lies on the ray; the model origin is where the model frame puts it
+        out.append(FrameMatch(t, x, y, float(m.similarity), make_T(R, ray * z - R @ lib.anchor_obj)))
     return out
 
 

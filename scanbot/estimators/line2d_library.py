@@ -3,8 +3,9 @@ gradients): the model rendered alone (MuJoCo offscreen, the scan's camera model)
 spread evenly over the upper view sphere (icosphere vertices, as Hinterstoisser samples), at the
 configured distances; each view is turned in the image plane in steps (turning the image about the
 principal point is exactly a turn of the camera about its optical axis). Every template stores
-its object rotation, distance, the pixel of the object origin relative to the template's box, the
-depth offset from the visible surface to the origin, and its mask.
+its object rotation, distance, the pixel of the model's bounding-box centre (where the camera
+aims) relative to the template's box, the depth offset from the visible surface to that centre,
+and its mask.
 
 The library is cached on disk, keyed by the model file's hash, the camera and the sampling
 parameters; a stale or corrupt cache is rebuilt, never used.
@@ -16,7 +17,7 @@ import os
 import shutil
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -34,7 +35,7 @@ from scanbot.sim.camera import RGBDRenderer
 from scanbot.sim.world import World
 
 CLASS_ID = "object"
-LIBRARY_FORMAT = "line2d/1"
+LIBRARY_FORMAT = "line2d/2"  # 2: templates aim at the bounding-box centre, not the model origin
 
 
 def view_directions(subdivisions: int, min_elevation_deg: float) -> np.ndarray:
@@ -73,10 +74,13 @@ class TemplateLibrary:
     detector: cv2.linemod.Detector
     R_cam_obj: np.ndarray  # (N, 3, 3) object rotation in the template camera
     distance_m: np.ndarray  # (N,)
-    origin_px: np.ndarray  # (N, 2) object origin's pixel relative to the template box
-    depth_offset_m: np.ndarray  # (N,) origin depth minus the median depth of the visible surface
+    anchor_px: np.ndarray  # (N, 2) pixel of the model's bounding-box centre relative to the template box
+    anchor_depth_offset_m: (
+        np.ndarray
+    )  # (N,) that centre's depth minus the median depth of the visible surface
     boxes: np.ndarray  # (N, 4) x, y, w, h of the template in its source image
     masks: list[np.ndarray]  # (h, w) bool per template
+    anchor_obj: np.ndarray = field(default_factory=lambda: np.zeros(3))  # the centre in the model frame
     build_s: float = 0.0
     from_cache: bool = False
 
@@ -109,14 +113,15 @@ def build_library(
     data = mujoco.MjData(world.model)
     renderer = RGBDRenderer(world)
     detector = cv2.linemod.getDefaultLINE()
-    R_list, d_list, origin_list, off_list, boxes, masks = [], [], [], [], [], []
+    R_list, d_list, anchor_list, off_list, boxes, masks = [], [], [], [], [], []
     angles = np.arange(0.0, 360.0, spec.inplane_step_deg)
     views = [(v, d) for d in distances for v in view_directions(spec.subdivisions, spec.min_elevation_deg)]
     centre = (intr.cx, intr.cy)
+    anchor = info.centre_m  # the camera aims at the bounding-box centre, whatever the origin
     try:
         for v, d in tqdm(views, desc=f"templates {info.name}", unit="view", disable=not progress):
             up = (1.0, 0.0, 0.0) if abs(v[2]) > 0.999 else (0.0, 0.0, 1.0)
-            T_obj_cam = look_at(d * v, np.zeros(3), up=up)
+            T_obj_cam = look_at(anchor + d * v, anchor, up=up)
             T_mj = convert_camera_axes(T_obj_cam)
             data.mocap_pos[0] = T_mj[:3, 3]
             data.mocap_quat[0] = quat_wxyz_from_R(T_mj[:3, :3])
@@ -137,7 +142,7 @@ def build_library(
                 # image turned by a (counter-clockwise) = camera turned by -a about its optical axis
                 R_list.append(rpy_to_R(np.array([0.0, 0.0, -np.radians(a)])) @ R0)
                 d_list.append(d)
-                origin_list.append((centre[0] - x, centre[1] - y))
+                anchor_list.append((centre[0] - x, centre[1] - y))  # the aim point projects there
                 off_list.append(d - float(np.median(surface)))
                 boxes.append((x, y, w, h))
                 masks.append(mask_a[y : y + h, x : x + w] > 0)
@@ -147,10 +152,11 @@ def build_library(
         detector,
         np.array(R_list),
         np.array(d_list),
-        np.array(origin_list, dtype=float),
+        np.array(anchor_list, dtype=float),
         np.array(off_list),
         np.array(boxes, dtype=int),
         masks,
+        anchor_obj=np.asarray(anchor, float),
         build_s=time.perf_counter() - t0,
     )
 
@@ -181,8 +187,9 @@ def _write(lib: TemplateLibrary, tmp: Path, key: str) -> None:
         digest=key,
         R_cam_obj=lib.R_cam_obj,
         distance_m=lib.distance_m,
-        origin_px=lib.origin_px,
-        depth_offset_m=lib.depth_offset_m,
+        anchor_px=lib.anchor_px,
+        anchor_depth_offset_m=lib.anchor_depth_offset_m,
+        anchor_obj=lib.anchor_obj,
         boxes=lib.boxes,
         mask_bits=np.concatenate(packed) if packed else np.zeros(0, np.uint8),
         mask_lengths=np.array([len(p) for p in packed]),
@@ -206,10 +213,11 @@ def _load(folder: Path, key: str) -> TemplateLibrary | None:
                 cv2.linemod.getDefaultLINE(),
                 z["R_cam_obj"],
                 z["distance_m"],
-                z["origin_px"],
-                z["depth_offset_m"],
+                z["anchor_px"],
+                z["anchor_depth_offset_m"],
                 boxes,
                 masks,
+                anchor_obj=z["anchor_obj"],
                 build_s=float(z["build_s"]),
                 from_cache=True,
             )

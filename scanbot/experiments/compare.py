@@ -13,6 +13,7 @@ from scanbot.experiments.plan import parse_sweep, plan_tasks, prepare_output, sa
 from scanbot.experiments.runner import run_tasks
 from scanbot.experiments.statistics import summarize
 from scanbot.io import write_text
+from scanbot.models import check_models
 from scanbot.stages.calibrate import ensure_handeye
 
 
@@ -35,6 +36,7 @@ def run_compare(
         raise ScanbotError(f"--workers must be at least 1, got {workers}")
     if executor not in ("local", "ray"):
         raise ScanbotError(f"--executor must be 'local' or 'ray', got '{executor}'")
+    check_models([o.model for s in scenarios for o in s.objects])  # before any work
     names = list(estimators or scenarios[0].estimation.estimators)
     parse_estimator_list(",".join(names))
     parsed = parse_sweep(sweep, scenarios[0]) if sweep else None

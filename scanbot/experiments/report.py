@@ -19,7 +19,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 CSV_COLUMNS = (
     "variant", "scenario", "sweep_value", "estimator", "mode", "trials", "estimates", "failed_trials",
     "deviation_position_m", "deviation_rotation", "rot_err_deg_median", "rot_err_deg_p95",
-    "trans_err_mm_median", "trans_err_mm_p95", "add_s_mm_median", "success_rate", "time_s_median",
+    "trans_err_mm_median", "trans_err_mm_p95", "add_s_mm_median", "success_rate", "ar_mssd", "ar_mspd",
+    "time_s_median",
     "converged_after_frames_median",
 )  # fmt: skip
 
@@ -40,6 +41,10 @@ def write_csv(rows: list[dict], path: Path) -> None:
     for row in rows:
         writer.writerow(row)
     write_bytes(path, buf.getvalue().encode())
+
+
+def _fmt(value, fmt: str = ".2f") -> str:
+    return "–" if value is None else format(value, fmt)
 
 
 def _cell(rows: list[dict], variant: str, estimator: str, key: str, fmt: str) -> str:
@@ -80,6 +85,8 @@ def table_markdown(rows: list[dict]) -> str:
             ("trans_err_mm_p95", "translation error p95 (mm)", ".2f"),
             ("add_s_mm_median", "ADD-S median (mm)", ".2f"),
             ("success_rate", "success rate (MSSD < 0.1 d)", ".2f"),
+            ("ar_mssd", "AR_MSSD (BOP, 0.05-0.5 d)", ".2f"),
+            ("ar_mspd", "AR_MSPD (BOP, 5-50 px x w/640)", ".2f"),
             ("time_s_median", "run time median (s)", ".3f"),
         ):
             out.append(f"| {label} | " + " | ".join(_cell(rows, v, e, key, fmt) for e in estimators) + " |")
@@ -91,13 +98,15 @@ def table_markdown(rows: list[dict]) -> str:
         if fused:
             out.append("\nFusion strategies over the per-view estimates (ground truth):\n")
             out.append(
-                "| estimator + strategy | rotation median (deg) | translation median (mm) | success rate | time median (s) |"
+                "| estimator + strategy | rotation median (deg) | translation median (mm) | success rate "
+                "| AR_MSSD | AR_MSPD | time median (s) |"
             )
-            out.append("|---|---|---|---|---|")
+            out.append("|---|---|---|---|---|---|---|")
             for r in fused:
                 out.append(
                     f"| {r['estimator'].upper()} + {r['mode'].split(':', 1)[1]} | {r['rot_err_deg_median']:.2f} | "
-                    f"{r['trans_err_mm_median']:.2f} | {r['success_rate']:.2f} | {r['time_s_median']:.3f} |"
+                    f"{r['trans_err_mm_median']:.2f} | {r['success_rate']:.2f} | {_fmt(r.get('ar_mssd'))} | "
+                    f"{_fmt(r.get('ar_mspd'))} | {r['time_s_median']:.3f} |"
                 )
         out.append("")
     return "\n".join(out)

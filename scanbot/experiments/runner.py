@@ -29,6 +29,7 @@ ENTRY_KEYS = (
     "trans_err_mm",
     "add_s_mm",
     "mssd_mm",
+    "mspd_px",
     "success",
     "time_s",
     "no_estimate_reason",
@@ -59,6 +60,7 @@ def run_trial(task: dict) -> dict:
             "wall_s": time.perf_counter() - t0,
             "estimators": {name: flatten(modes) for name, modes in results.items()},
             "model": scan.target["model"],
+            "image_width": scan.intrinsics.width,
             "reconstruction": {
                 k: rec.report[k]
                 for k in ("points", "mean_surface_distance_mm", "p95_surface_distance_mm", "completeness_2mm")

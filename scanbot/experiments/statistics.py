@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from scanbot.evaluation.median import deviation_from_median
+from scanbot.evaluation.metrics import ar_mspd, ar_mssd
 from scanbot.models import get_model
 
 
@@ -13,13 +14,21 @@ def summarize(results: list[dict]) -> list[dict]:
     """One row per (variant, estimator, mode)."""
     groups: dict[tuple, list] = {}
     symmetries: dict[str, list] = {}
+    diameters_mm: dict[str, float] = {}
+    widths: dict[str, int] = {}
     failures: dict[str, int] = {}
     for r in results:
         if r["failed"]:
             failures[r["label"]] = failures.get(r["label"], 0) + 1
             continue
-        if r["label"] not in symmetries:  # equivalent poses of a symmetric object are one result
-            symmetries[r["label"]] = get_model(r["model"]).symmetries() if r.get("model") else None
+        if r["label"] not in symmetries and r.get(
+            "model"
+        ):  # equivalent poses of a symmetric object are one result
+            info = get_model(r["model"])
+            symmetries[r["label"]] = info.symmetries()
+            diameters_mm[r["label"]] = info.diameter_m * 1000
+        if r.get("image_width"):
+            widths[r["label"]] = r["image_width"]
         for name, modes in r["estimators"].items():
             for mode, e in modes.items():
                 key = (r["label"], r["scenario_name"], r["sweep_value"], name, mode)
@@ -50,6 +59,12 @@ def summarize(results: list[dict]) -> list[dict]:
                 trans_err_mm_p95=float(np.percentile(tr, 95)),
                 add_s_mm_median=float(np.median([e["add_s_mm"] for e in ok])),
                 success_rate=float(np.mean([bool(e["success"]) for e in entries])),
+                ar_mssd=ar_mssd([e.get("mssd_mm") for e in entries], diameters_mm[label])
+                if label in diameters_mm
+                else None,
+                ar_mspd=ar_mspd([e.get("mspd_px") for e in entries], widths[label])
+                if label in widths
+                else None,
                 time_s_median=float(np.median([e["time_s"] for e in ok])),
                 converged_after_frames_median=_median_or_none([e.get("converged_after_frames") for e in ok]),
                 _position_deviations=dev["position_deviations_m"],

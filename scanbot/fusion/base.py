@@ -49,6 +49,13 @@ def check_poses(poses: list[np.ndarray]) -> None:
             raise ValueError(f"estimate {i} has a rotation part that is not orthonormal with det +1")
 
 
+def check_scores(scores: list[float]) -> None:
+    """Scores are confidences in [0, 1]; anything else is a bug in the estimator that made them."""
+    for i, s in enumerate(scores):
+        if not (np.isfinite(s) and 0.0 <= s <= 1.0):
+            raise ValueError(f"estimate {i} has score {s}, not a confidence in [0, 1]")
+
+
 class FusionStrategy(abc.ABC):
     name: ClassVar[str] = ""
     spec_class: ClassVar[type]
@@ -57,14 +64,26 @@ class FusionStrategy(abc.ABC):
         self.spec = spec
 
     def fuse(
-        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float, seed: int = 0
+        self,
+        views: list[ViewEstimates],
+        *,
+        symmetries: list[np.ndarray],
+        diameter_m: float,
+        centre_obj: np.ndarray | None = None,
+        seed: int = 0,
     ) -> FusionResult:
         """One pose from the views' candidates; ``symmetries`` of the model (T_obj_obj', identity
-        included), its diameter, and the seed of any random draws."""
+        included), its diameter and bounding-box centre (model frame), and the seed of any random
+        draws."""
         check_poses([T for v in views for T, _ in v.candidates])
+        check_scores([s for v in views for _, s in v.candidates])
         with_estimates = [v for v in views if v.candidates]
         if not with_estimates:
             return FusionResult(None, 0.0, "no view has an estimate")
+        if all(s == 0 for v in with_estimates for _, s in v.candidates):
+            return FusionResult(
+                None, 0.0, "every per-view estimate scores 0 (e.g. ICP fitness 0): there is nothing to weigh"
+            )
         if len(with_estimates) == 1:
             T, score = with_estimates[0].candidates[0]
             return FusionResult(
@@ -73,11 +92,20 @@ class FusionStrategy(abc.ABC):
                 None,
                 details={"note": f"one view only (frame {with_estimates[0].index}): its best estimate"},
             )
-        return self._fuse(with_estimates, symmetries=symmetries, diameter_m=diameter_m, seed=seed)
+        centre = np.zeros(3) if centre_obj is None else np.asarray(centre_obj, float)
+        return self._fuse(
+            with_estimates, symmetries=symmetries, diameter_m=diameter_m, centre_obj=centre, seed=seed
+        )
 
     @abc.abstractmethod
     def _fuse(
-        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float, seed: int
+        self,
+        views: list[ViewEstimates],
+        *,
+        symmetries: list[np.ndarray],
+        diameter_m: float,
+        centre_obj: np.ndarray,
+        seed: int,
     ) -> FusionResult: ...
 
 

@@ -89,9 +89,14 @@ class HMMFusion(FusionStrategy):
     def n_states(self) -> int:
         return (len(self.az_edges) - 1) * (len(self.el_edges) - 1)
 
-    def sector(self, T_base_obj: np.ndarray, T_base_cam: np.ndarray) -> int:
-        """The state of a view: the camera position in the object frame, as azimuth x elevation."""
+    def sector(
+        self, T_base_obj: np.ndarray, T_base_cam: np.ndarray, centre_obj: np.ndarray | None = None
+    ) -> int:
+        """The state of a view: the camera position in the object frame, seen from the object's
+        bounding-box centre, as azimuth x elevation."""
         c = (inv_T(T_base_obj) @ T_base_cam)[:3, 3]
+        if centre_obj is not None:
+            c = c - centre_obj
         az = np.degrees(np.arctan2(c[1], c[0]))
         el = np.degrees(np.arcsin(np.clip(c[2] / max(np.linalg.norm(c), 1e-12), -1, 1)))
         i = min(np.searchsorted(self.az_edges, az, side="right") - 1, len(self.az_edges) - 2)
@@ -111,7 +116,13 @@ class HMMFusion(FusionStrategy):
         return np.kron(A_az, A_el)  # state index = az * n_el + el
 
     def _fuse(
-        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float, seed: int
+        self,
+        views: list[ViewEstimates],
+        *,
+        symmetries: list[np.ndarray],
+        diameter_m: float,
+        centre_obj: np.ndarray,
+        seed: int,
     ) -> FusionResult:
         n = self.n_states
         B = np.full((len(views), n), EMISSION_FLOOR)
@@ -119,7 +130,7 @@ class HMMFusion(FusionStrategy):
         for t, v in enumerate(views):
             per = {}
             for T, s in v.candidates:
-                k = self.sector(T, v.T_base_cam)
+                k = self.sector(T, v.T_base_cam, centre_obj)
                 if s > B[t, k]:
                     B[t, k] = s
                     per[k] = (T, s)

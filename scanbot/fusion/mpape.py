@@ -52,7 +52,13 @@ class MPAPEFusion(FusionStrategy):
         self.sigma_r = np.radians(spec.sigma_rotation_deg)
 
     def _fuse(
-        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float, seed: int
+        self,
+        views: list[ViewEstimates],
+        *,
+        symmetries: list[np.ndarray],
+        diameter_m: float,
+        centre_obj: np.ndarray,
+        seed: int,
     ) -> FusionResult:
         groups = [g for g in np.array_split(np.arange(len(views)), min(self.views, len(views))) if len(g)]
         grouped: list[list[tuple[np.ndarray, float]]] = []

@@ -8,7 +8,7 @@ covariance S_j, weighted by the observation's similarity w_j:
 
     p(Z_t | O_i) = sum_j w_j exp(-0.5 sum_l (Ob_TP_l^j - St_TP_l^i)^T S_j^-1 (Ob_TP_l^j - St_TP_l^i))
 
-Here the points are the object origin and three points half a diameter along its axes, and
+Here the points are the bounding-box centre and three points half a diameter along the axes, and
 S_j = sigma^2 / w_j I (a less similar match is less certain). After weighting, k - k_a particles
 are resampled (systematic) and k_a are drawn from the current observations, so the filter does
 not degenerate. The filter has converged when the particles' spread falls below the thresholds;
@@ -43,15 +43,22 @@ class ParticleFusion(FusionStrategy):
         self.sigma = spec.observation_sigma_m
         self.converged_m, self.converged_rad = spec.converged_m, np.radians(spec.converged_deg)
 
-    def _points(self, diameter_m: float) -> np.ndarray:
+    def _points(self, diameter_m: float, centre_obj: np.ndarray) -> np.ndarray:
+        """The designated points: the bounding-box centre and half a diameter along each axis."""
         a = diameter_m / 2
-        return np.array([[0, 0, 0], [a, 0, 0], [0, a, 0], [0, 0, a]], dtype=float)
+        return np.array([[0, 0, 0], [a, 0, 0], [0, a, 0], [0, 0, a]], dtype=float) + centre_obj
 
     def _fuse(
-        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float, seed: int
+        self,
+        views: list[ViewEstimates],
+        *,
+        symmetries: list[np.ndarray],
+        diameter_m: float,
+        centre_obj: np.ndarray,
+        seed: int,
     ) -> FusionResult:
         rng = np.random.default_rng(seed)
-        P = self._points(diameter_m)
+        P = self._points(diameter_m, centre_obj)
         first = views[0].candidates
         w0 = np.array([s for _, s in first], dtype=float) + 1e-9
         picks = rng.choice(len(first), size=self.k, p=w0 / w0.sum())

@@ -69,6 +69,13 @@ def ransac_se3(
             inliers=idx,
             no_estimate_reason=f"no consensus: at most {len(idx)} agreeing estimates, need {min_inliers}",
         )
+    if w[idx].sum() <= 0:
+        return FusionResult(
+            None,
+            confidence=len(idx) / n,
+            inliers=idx,
+            no_estimate_reason=f"the {len(idx)} agreeing estimates all score 0: there is nothing to weigh",
+        )
     mean = pose_mean(aligned, w[idx])
     idx2, aligned2 = inliers_of(mean[:3, :3], mean[:3, 3])  # re-select around the regressed pose
     if len(idx2) >= len(idx):
@@ -85,7 +92,13 @@ class RansacFusion(FusionStrategy):
     spec_class = RansacSpec
 
     def _fuse(
-        self, views: list[ViewEstimates], *, symmetries: list[np.ndarray], diameter_m: float, seed: int
+        self,
+        views: list[ViewEstimates],
+        *,
+        symmetries: list[np.ndarray],
+        diameter_m: float,
+        centre_obj: np.ndarray,
+        seed: int,
     ) -> FusionResult:
         poses = [T for v in views for T, _ in v.candidates]
         scores = [s for v in views for _, s in v.candidates]

@@ -9,25 +9,36 @@ import numpy as np
 
 from scanbot.geometry.se3 import make_T, rotation_distance, so3_exp
 
-CONTINUOUS_STEPS = 360  # samples of a continuous symmetry (1 degree)
+# BOP's discretization of continuous symmetries (bop_toolkit_lib.misc.get_symmetry_transformations,
+# max_sym_disc_step of the BOP19 evaluation): the farthest vertex travels at most this fraction of
+# the diameter between consecutive rotations, ceil(pi / step) rotations per turn (315).
+MAX_SYM_DISC_STEP = 0.01
+
+
+def continuous_steps(max_sym_disc_step: float = MAX_SYM_DISC_STEP) -> int:
+    return int(np.ceil(np.pi / max_sym_disc_step))
 
 
 def symmetry_transforms(
-    discrete: Sequence[np.ndarray], continuous: Sequence[tuple[np.ndarray, np.ndarray]]
+    discrete: Sequence[np.ndarray],
+    continuous: Sequence[tuple[np.ndarray, np.ndarray]],
+    *,
+    max_sym_disc_step: float = MAX_SYM_DISC_STEP,
 ) -> list[np.ndarray]:
-    """Identity plus every discrete symmetry (4x4, metres), and each continuous one (unit axis,
-    offset of a point on the axis, metres) sampled at 1 degree and combined with the discrete
-    ones."""
-    discrete = [np.eye(4), *[np.asarray(S) for S in discrete]]
-    if not continuous:
-        return discrete
-    out = []
+    """Every symmetry of a model, as the BOP toolkit builds them: the identity and the discrete
+    ones (4x4, metres), each composed with every discretized rotation of every continuous one
+    (unit axis, offset of a point on the axis, metres): C @ D, discrete outer, continuous inner."""
+    disc = [np.eye(4), *[np.asarray(S, float) for S in discrete]]
+    cont = []
     for axis, offset in continuous:
-        for angle in np.linspace(0.0, 2 * np.pi, CONTINUOUS_STEPS, endpoint=False):
-            R = so3_exp(axis * angle)
-            C = make_T(R, offset - R @ offset)  # rotation about the axis through ``offset``
-            out.extend(C @ S for S in discrete)
-    return out
+        n = continuous_steps(max_sym_disc_step)
+        step = 2.0 * np.pi / n
+        for i in range(n):
+            R = so3_exp(np.asarray(axis, float) * (i * step))
+            cont.append(make_T(R, offset - R @ offset))  # rotation about the axis through ``offset``
+    if not cont:
+        return disc
+    return [C @ D for D in disc for C in cont]
 
 
 def symmetric_rotation_distance(Ra: np.ndarray, Rb: np.ndarray, symmetries: list[np.ndarray]) -> float:

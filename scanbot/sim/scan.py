@@ -61,7 +61,7 @@ class Scanner:
         self.trajectory = plan_scan(
             self.kin,
             scenario.trajectory,
-            target_base=self.world.target.T_base_obj[:3, 3],
+            target_base=self.world.target.centre_base,
             T_tool_cam=self.world.T_tool_cam,
             q_seed=np.asarray(scenario.robot.ik_seed_rad),
         )

@@ -47,6 +47,11 @@ class PlacedObject:
     body_name: str
     T_base_obj: np.ndarray
 
+    @property
+    def centre_base(self) -> np.ndarray:
+        """Its bounding-box centre in the base frame (where scans aim), whatever its origin."""
+        return transform_points(self.T_base_obj, self.info.centre_m[None])[0]
+
 
 @dataclass
 class World:
@@ -69,11 +74,13 @@ class World:
 def resting_pose(
     info: ModelInfo, xy_m: tuple[float, float], rpy_deg: tuple[float, float, float]
 ) -> np.ndarray:
-    """T_base_obj with the model rotated by rpy and lowered until its lowest vertex touches z = 0."""
+    """T_base_obj with the model rotated by rpy, its bounding-box centre above ``xy_m`` and its
+    lowest vertex on z = 0 (the model's origin may be anywhere)."""
     R = rpy_to_R(np.radians(rpy_deg))
     vertices = load_mesh(info).vertices
     z_min = float((vertices @ R.T)[:, 2].min())
-    return make_T(R, np.array([xy_m[0], xy_m[1], -z_min]))
+    centre = R @ info.centre_m
+    return make_T(R, np.array([xy_m[0] - centre[0], xy_m[1] - centre[1], -z_min]))
 
 
 def build_world(scenario: Scenario, *, with_objects: bool = True, with_board: bool = False) -> World:

@@ -67,7 +67,7 @@ def estimate_all(
     fusion = list(setup.estimation.fusion if fusion is None else fusion)
     info = get_model(scan.target["model"])
     model = model_cloud(info, setup.estimation.model_spacing_m)
-    truth = Truth.of(scan.T_base_obj_gt, model)
+    truth = Truth.of(scan, model, reference_frame(scan, setup.estimation))
     views = ViewSource(
         scan,
         T_tool_cam=rec.T_tool_cam,
@@ -124,6 +124,7 @@ def estimate_one(
         truth,
         frames=[single_index],
         points=0 if single_cloud is None else len(single_cloud.points_base),
+        camera_frame=single_index,
     )
 
     fused: dict[str, dict] = {}
@@ -148,7 +149,11 @@ def fuse(strategy: str, views: list[ViewEstimates], setup: EstimationSetup, trut
     """One fusion strategy over the per-view estimates, as a results.json entry."""
     t0 = time.perf_counter()
     result: FusionResult = STRATEGIES[strategy](setup.fusion[strategy]).fuse(
-        views, symmetries=truth.symmetries, diameter_m=truth.model.info.diameter_m, seed=setup.seed
+        views,
+        symmetries=truth.symmetries,
+        diameter_m=truth.model.info.diameter_m,
+        centre_obj=truth.model.info.centre_m,
+        seed=setup.seed,
     )
     est = Estimate(
         [] if result.T_base_obj is None else [(result.T_base_obj, result.confidence)],
@@ -162,16 +167,22 @@ def fuse(strategy: str, views: list[ViewEstimates], setup: EstimationSetup, trut
     return out
 
 
+def reference_frame(scan, estimation: EstimationSpec) -> int:
+    """The single-view keyframe: ``estimation.single_frame``, else the middle keyframe."""
+    keyframes = scan.keyframes
+    single = estimation.single_frame
+    return keyframes[len(keyframes) // 2] if single is None else single
+
+
 def results_payload(scenario: Scenario, scan, rec: ReconstructionResult, estimators: dict) -> dict:
     """results.json: the run's identity, the reconstruction's figures and every estimate."""
-    keyframes = scan.keyframes
-    single = scenario.estimation.single_frame
     return {
         "format": RESULTS_FORMAT,
         "scenario": scenario.name,
         "seed": scenario.seed,
         "object": scan.target["model"],
-        "single_frame": keyframes[len(keyframes) // 2] if single is None else single,
+        "image_width": scan.intrinsics.width,
+        "single_frame": reference_frame(scan, scenario.estimation),
         "reconstruction": {
             k: rec.report[k]
             for k in ("points", "mean_surface_distance_mm", "p95_surface_distance_mm", "completeness_2mm")

@@ -9,6 +9,7 @@ import numpy as np
 
 from scanbot.estimators import Estimate, ModelCloud
 from scanbot.evaluation.metrics import pose_errors
+from scanbot.geometry.se3 import inv_T
 
 RESULTS_FORMAT = "scanbot-results/1"
 NO_ERRORS = {
@@ -18,27 +19,40 @@ NO_ERRORS = {
     "add_mm": None,
     "add_s_mm": None,
     "mssd_mm": None,
+    "mspd_px": None,
     "success": False,
 }
 
 
 @dataclass(frozen=True)
 class Truth:
-    """What estimates are judged against: the true pose T_base_obj, the model (its points for
-    ADD/ADD-S/MSSD) and its symmetries (T_obj_obj', identity first)."""
+    """What estimates are judged against: the true pose T_base_obj, the model (its vertices for
+    ADD/ADD-S/MSSD/MSPD) and its symmetries (T_obj_obj', identity first), and the scan's true
+    camera poses and intrinsics (for MSPD). Multi-view estimates are projected into the camera of
+    ``reference_frame`` (the single-view keyframe), so that single and multi compare in one
+    image."""
 
     T_base_obj: np.ndarray
     model: ModelCloud
     symmetries: list[np.ndarray]
+    K: np.ndarray
+    T_base_cam_gt: dict[int, np.ndarray]
+    reference_frame: int
 
     @classmethod
-    def of(cls, T_base_obj: np.ndarray, model: ModelCloud) -> Truth:
-        return cls(np.asarray(T_base_obj), model, model.info.symmetries())
+    def of(cls, scan, model: ModelCloud, reference_frame: int) -> Truth:
+        cameras = {f["index"]: np.asarray(f["T_base_cam_gt"]) for f in scan.frames}
+        return cls(
+            scan.T_base_obj_gt, model, model.info.symmetries(), scan.intrinsics.K, cameras, reference_frame
+        )
 
 
-def entry(estimate: Estimate, truth: Truth, *, frames: list[int], points: int) -> dict:
+def entry(
+    estimate: Estimate, truth: Truth, *, frames: list[int], points: int, camera_frame: int | None = None
+) -> dict:
     """One results.json entry: the estimate, its errors (or why there is none) and its details.
-    ``frames`` are the scan frames it used, ``points`` the object points it saw (0 for images)."""
+    ``frames`` are the scan frames it used, ``points`` the object points it saw (0 for images);
+    MSPD is measured in the true camera of ``camera_frame`` (default: the reference frame)."""
     out = {
         "T_base_obj_gt": truth.T_base_obj.tolist(),
         "time_s": estimate.time_s,
@@ -51,14 +65,18 @@ def entry(estimate: Estimate, truth: Truth, *, frames: list[int], points: int) -
     else:
         out["T_base_obj"] = estimate.best.tolist()
         out["score"] = estimate.candidates[0][1]
+        camera = truth.reference_frame if camera_frame is None else camera_frame
         errors = pose_errors(
             estimate.best,
             truth.T_base_obj,
             points_obj=truth.model.vertices,
             symmetries=truth.symmetries,
             diameter_m=truth.model.info.diameter_m,
+            K=truth.K,
+            T_cam_base=inv_T(truth.T_base_cam_gt[camera]),
         )
         out.update(errors.to_dict())
+        out["mspd_frame"] = camera
     out["details"] = estimate.details
     return out
 

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from scanbot.evaluation.median import deviation_from_median, median_pose
+from scanbot.evaluation.metrics import ar_mspd, ar_mssd
 from scanbot.evaluation.metrics import pose_errors as _pose_errors
 from scanbot.geometry.se3 import make_T, rpy_to_R, so3_exp
 from scanbot.models import ModelInfo
@@ -58,13 +59,19 @@ def test_half_turn_is_an_error_unless_it_is_a_symmetry():
 
 def test_continuous_symmetry_ignores_rotation_about_its_axis():
     cylinder = info(continuous=[(np.array([0.0, 0.0, 1.0]), np.zeros(3))])
-    assert len(cylinder.symmetries()) == 360
-    T_est = make_T(so3_exp(np.array([0.0, 0.0, np.radians(37.0)])), np.zeros(3))
+    assert len(cylinder.symmetries()) == 315
+    on_grid = 32 * 2 * np.pi / 315  # 36.6 deg, one of the discretized rotations
+    T_est = make_T(so3_exp(np.array([0.0, 0.0, on_grid])), np.zeros(3))
     e = pose_errors(T_est, np.eye(4), cylinder, SQUARE)
     assert e.rot_err_deg == pytest.approx(0.0, abs=1e-6)
-    # turned 37 deg about the axis, then tilted 2 deg: only the tilt is an error
+    # 37 deg lies between two of them: the error is the distance to the nearer one
+    off_grid = pose_errors(
+        make_T(so3_exp(np.array([0, 0, np.radians(37.0)])), np.zeros(3)), np.eye(4), cylinder, SQUARE
+    )
+    assert off_grid.rot_err_deg == pytest.approx(37.0 - np.degrees(on_grid), rel=1e-6)
+    # turned about the axis, then tilted 2 deg: only the tilt is an error
     tilted = make_T(
-        so3_exp(np.array([0.0, 0.0, np.radians(37.0)])) @ so3_exp(np.array([np.radians(2.0), 0, 0])),
+        so3_exp(np.array([0.0, 0.0, on_grid])) @ so3_exp(np.array([np.radians(2.0), 0, 0])),
         np.zeros(3),
     )
     assert pose_errors(tilted, np.eye(4), cylinder, SQUARE).rot_err_deg == pytest.approx(2.0, abs=1e-6)
@@ -101,3 +108,53 @@ def test_deviation_counts_symmetric_equivalents_as_the_same_pose():
         np.pi / 2
     )  # two camps, half a turn apart
     assert deviation_from_median(poses, [np.eye(4), half_turn])["rotation"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_add_s_goes_from_each_true_point_to_the_nearest_estimated_one():
+    # uneven density: ten points at the origin and one at x = 1 m; the estimate moved 0.6 m along x
+    points = np.vstack([np.zeros((10, 3)), [[1.0, 0.0, 0.0]]])
+    T_est = make_T(np.eye(3), np.array([0.6, 0.0, 0.0]))
+    e = pose_errors(T_est, np.eye(4), info(diameter=1.0), points)
+    # true -> estimated (BOP's adi): ten at 0 -> 0.6 away, the one at 1 -> 0.4 away: 6.4 / 11 m
+    assert e.add_s_mm == pytest.approx(6400 / 11)
+    # the other direction would be 4.6 / 11 m: the test tells the two apart
+    assert abs(6400 / 11 - 4600 / 11) > 100
+
+
+def test_continuous_symmetries_are_discretized_as_the_bop_toolkit_does():
+    axis = (np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    assert len(info(continuous=[axis]).symmetries()) == 315  # ceil(pi / 0.01)
+    half_turn = make_T(rpy_to_R(np.array([np.pi, 0.0, 0.0])), np.zeros(3))
+    both = info(discrete=[half_turn], continuous=[axis]).symmetries()
+    assert len(both) == 2 * 315 and np.allclose(both[0], np.eye(4))
+    # the discretization error: a turn between two steps is at most half a step (0.57 deg) off
+    between = make_T(so3_exp(np.array([0.0, 0.0, np.pi / 315])), np.zeros(3))  # half of 2 pi / 315
+    e = pose_errors(between, np.eye(4), info(continuous=[axis]), SQUARE)
+    assert e.rot_err_deg == pytest.approx(180 / 315, rel=1e-6)
+
+
+def test_mspd_of_a_sideways_shift_seen_face_on():
+    # a planar square 0.5 m in front of a camera with f = 500 px; 1 mm sideways = 1 px everywhere
+    K = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
+    T_gt = make_T(np.eye(3), np.array([0.0, 0.0, 0.5]))
+    T_est = make_T(np.eye(3), np.array([0.001, 0.0, 0.5]))
+    e = _pose_errors(
+        T_est, T_gt, points_obj=SQUARE, symmetries=[np.eye(4)], diameter_m=0.1, K=K, T_cam_base=np.eye(4)
+    )
+    assert e.mspd_px == pytest.approx(1.0)
+    # the same estimate seen from a camera 1 m away: half a pixel
+    far = make_T(np.eye(3), np.array([0.0, 0.0, 0.5]))  # T_cam_base: the camera 0.5 m further back
+    e = _pose_errors(
+        T_est, T_gt, points_obj=SQUARE, symmetries=[np.eye(4)], diameter_m=0.1, K=K, T_cam_base=far
+    )
+    assert e.mspd_px == pytest.approx(0.5)
+
+
+def test_average_recalls_over_bop_thresholds():
+    d = 100.0  # mm
+    # 0.06 d is below 9 of the 10 thresholds (0.1 ... 0.5 d), 0.26 d below 5 (0.3 ... 0.5 d), None below none
+    assert ar_mssd([6.0, 26.0, None], d) == pytest.approx((0.9 + 0.5 + 0.0) / 3)
+    # MSPD thresholds scale with the image width: 10 px at 320 px wide counts as 20 px at 640
+    assert ar_mspd([10.0], 320) == pytest.approx(0.6)  # below 25, 30, ..., 50: 6 of 10
+    assert ar_mspd([10.0], 640) == pytest.approx(0.8)  # below 15 ... 50
+    assert ar_mssd([], d) == 0.0

@@ -139,6 +139,18 @@ def test_degenerate_inputs():
         bad = np.full((4, 4), np.nan)
         with pytest.raises(ValueError, match="not a finite"):
             fusion.fuse([view(0, [(bad, 0.5)]), view(1, [(TRUTH, 0.5)])], symmetries=EYE, diameter_m=0.1)
+        zero = fusion.fuse([view(0, [(TRUTH, 0.0)]), view(1, [(TRUTH, 0.0)])], symmetries=EYE, diameter_m=0.1)
+        assert zero.T_base_obj is None and "scores 0" in zero.no_estimate_reason, name
+        with pytest.raises(ValueError, match="not a confidence"):
+            fusion.fuse([view(0, [(TRUTH, 1.5)]), view(1, [(TRUTH, 0.5)])], symmetries=EYE, diameter_m=0.1)
+    # RANSAC's consensus of estimates that all score 0 (others do not agree) has nothing to weigh
+    rng = np.random.default_rng(7)
+    far = [
+        make_T(Rotation.random(random_state=rng).as_matrix(), TRUTH[:3, 3] + [0.1 * k, 0, 0]) for k in (1, 2)
+    ]
+    views = [view(i, [(TRUTH, 0.0)]) for i in range(3)] + [view(3, [(far[0], 0.9)]), view(4, [(far[1], 0.8)])]
+    result = strategy("ransac").fuse(views, symmetries=EYE, diameter_m=0.1)
+    assert result.T_base_obj is None and "the 3 agreeing estimates all score 0" in result.no_estimate_reason
     assert parse_fusion_list("ransac,hmm") == ["ransac", "hmm"]
     with pytest.raises(Exception, match="choose from hmm, mhmm, mpape, particle, ransac"):
         parse_fusion_list("kalman")

@@ -18,7 +18,7 @@ class BestViewFusion(FusionStrategy):
     name = "best_view"
     spec_class = BestViewSpec
 
-    def _fuse(self, views, *, symmetries, diameter_m, seed) -> FusionResult:
+    def _fuse(self, views, *, symmetries, diameter_m, centre_obj, seed) -> FusionResult:
         scored = [(s, v.index, T) for v in views for T, s in v.candidates if s >= self.spec.min_score]
         if not scored:
             return FusionResult(None, 0.0, f"no candidate scores {self.spec.min_score} or more")
