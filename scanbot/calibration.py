@@ -13,7 +13,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from scanbot.config import HANDEYE_METHODS, CalibrationSpec, Scenario
 from scanbot.errors import CalibrationError, IKError
@@ -79,7 +78,7 @@ def plan_views(scenario: Scenario, T_base_board: np.ndarray, rng: np.random.Gene
 def _move(robot: RobotSim, q_from: np.ndarray, q_to: np.ndarray, settle_s: float) -> None:
     """Point-to-point joint move under the servos, then settle."""
     duration = max(float(np.abs(q_to - q_from).max()) / JOINT_SPEED_RAD_S, 0.2)
-    spline = CubicSpline([0.0, duration], np.vstack([q_from, q_to]), axis=0, bc_type="clamped")
+    spline = _cubic_spline()([0.0, duration], np.vstack([q_from, q_to]), axis=0, bc_type="clamped")
     t0 = robot.time_s
     robot.step_until(t0 + duration + settle_s, lambda t: spline(min(max(t - t0, 0.0), duration)))
 
@@ -292,3 +291,9 @@ def T_tool_cam_for_pipeline(spec: CalibrationSpec, handeye: dict) -> np.ndarray:
     asks), composed with the scenario's injected calibration error."""
     key = "T_tool_cam_true" if spec.use_truth else "T_tool_cam"
     return np.asarray(handeye[key]) @ pose_spec_to_T(spec.inject_error)
+
+
+def _cubic_spline():
+    from scipy.interpolate import CubicSpline  # imported on first use: 0.3 s of scipy
+
+    return CubicSpline

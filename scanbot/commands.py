@@ -13,11 +13,12 @@ from scanbot.errors import ScanbotError
 from scanbot.estimators import parse_estimator_list
 from scanbot.io import atomic_path, claim_dir, claim_result_dir, digest, read_json, write_json
 from scanbot.models import check_models
-from scanbot.scan_io import load_scan
+from scanbot.scan_io import ScanRecord, load_scan
 from scanbot.stages.calibrate import ensure_handeye, run_calibration
 from scanbot.stages.estimate import EstimationSetup, estimate_all, results_payload
 from scanbot.stages.reconstruct import ReconstructionResult, reconstruct_scan
 from scanbot.stages.scan import ScanSummary, record_scan
+from scanbot.timing import Timings
 from scanbot.viz.rerun_log import RerunLog, optional_recording
 
 RUN_ENTRIES = ("calibration", "scan", "reconstruction.json", "reconstruction.ply", "results.json")
@@ -100,20 +101,25 @@ def run(
     if estimators is not None:
         parse_estimator_list(",".join(estimators))  # unknown names fail before any work
     out_dir = Path(out_dir)
-    claim_dir(out_dir, owned=RUN_ENTRIES, what="run")
-    check_scenario_models(scenario)
+    timings = Timings()
+    with timings.measure("check_s"):
+        claim_dir(out_dir, owned=RUN_ENTRIES, what="run")
+        check_scenario_models(scenario)
     with optional_recording(rerun_path, "run", scenario) as rlog:
-        done = reconstruction_in(scenario, out_dir, rlog=rlog, progress=progress)
-        results = estimate_all(
-            done.scan,
-            done.result,
-            EstimationSetup.of(scenario),
-            names=estimators,
-            fusion=fusion,
-            rlog=rlog,
-            progress=progress,
-        )
+        done = reconstruction_in(scenario, out_dir, rlog=rlog, progress=progress, timings=timings)
+        with timings.measure("estimation_s"):
+            results = estimate_all(
+                done.scan,
+                done.result,
+                EstimationSetup.of(scenario),
+                names=estimators,
+                fusion=fusion,
+                rlog=rlog,
+                progress=progress,
+                timings=timings,
+            )
         payload = results_payload(scenario, done.scan, done.result, results)
+        payload["timings"] = dict(timings)
         write_json(out_dir / "results.json", payload)
     return payload, done.notes
 
@@ -126,57 +132,66 @@ def reconstruction_in(
     handeye_path: Path | None = None,
     rlog: RerunLog | None,
     progress: bool,
+    timings: Timings | None = None,
 ) -> Reconstructed:
     """The calibration, the scan and the reconstruction of a run directory, each reused when its
-    fingerprint still matches; reconstruction.ply/.json written."""
-    notes: list[str] = []
+    fingerprint still matches; reconstruction.ply/.json written. Stage times go into ``timings``."""
+    timings = Timings() if timings is None else timings
+    with timings.measure("calibration_s"):
+        handeye, source = _handeye(scenario, out_dir, handeye_path)
+    notes = [f"hand-eye calibration: {source}"]
+    with timings.measure("scan_s"):
+        scan_dir, scan, scan_notes = _scan(scenario, out_dir, scan_dir, progress)
+    notes += scan_notes
+    with timings.measure("reconstruction_s"):
+        if scan.meta.get("fingerprint") != scenario.scan_fingerprint():
+            notes.append(f"the scan in {scan_dir} was made with other scan settings than {scenario.name}")
+        fingerprint = _reconstruction_fingerprint(scenario, scan.meta["fingerprint"], handeye)
+        result = reconstruct_scan(
+            scan,
+            handeye,
+            calibration=scenario.calibration,
+            segmentation=scenario.segmentation,
+            reconstruction=scenario.reconstruction,
+            table=scenario.table,
+            handeye_source=source,
+            rlog=rlog,
+        )
+        result.report = {
+            "fingerprint": fingerprint,
+            "scan_dir": os.path.relpath(scan_dir, out_dir),
+            "scenario": scenario.name,
+            "seed": scenario.seed,
+            **result.report,
+        }
+        _write_ply(out_dir / "reconstruction.ply", result)
+        write_json(out_dir / "reconstruction.json", result.report)
+    return Reconstructed(scan, result, notes + result.notes)
+
+
+def _handeye(scenario: Scenario, out_dir: Path, handeye_path: Path | None) -> tuple[dict, str]:
     if handeye_path is not None:
         handeye = load_handeye(handeye_path)
         if handeye is None:
             raise ScanbotError(
                 f"--handeye {handeye_path} is not a handeye.json written by 'scanbot calibrate'"
             )
-        source = os.path.relpath(handeye_path, out_dir)
-    else:
-        handeye, source = ensure_handeye(
-            scenario, out_dir / "calibration" / "handeye.json", relative_to=out_dir
-        )
-    notes.append(f"hand-eye calibration: {source}")
+        return handeye, os.path.relpath(handeye_path, out_dir)
+    return ensure_handeye(scenario, out_dir / "calibration" / "handeye.json", relative_to=out_dir)
 
-    if scan_dir is None:
-        scan_dir = out_dir / "scan"
-        existing = read_json(scan_dir / "scan.json")
-        if existing is not None and existing.get("fingerprint") == scenario.scan_fingerprint():
-            notes.append(f"reusing the scan in {scan_dir}")
-        else:
-            if existing is not None:
-                notes.append(f"the scan in {scan_dir} was made with other settings: scanned again")
-            record_scan(scenario, scan_dir, progress=progress)
-    scan = load_scan(scan_dir)
-    if scan.meta.get("fingerprint") != scenario.scan_fingerprint():
-        notes.append(f"the scan in {scan_dir} was made with other scan settings than {scenario.name}")
 
-    fingerprint = _reconstruction_fingerprint(scenario, scan.meta["fingerprint"], handeye)
-    result = reconstruct_scan(
-        scan,
-        handeye,
-        calibration=scenario.calibration,
-        segmentation=scenario.segmentation,
-        reconstruction=scenario.reconstruction,
-        table=scenario.table,
-        handeye_source=source,
-        rlog=rlog,
-    )
-    result.report = {
-        "fingerprint": fingerprint,
-        "scan_dir": os.path.relpath(scan_dir, out_dir),
-        "scenario": scenario.name,
-        "seed": scenario.seed,
-        **result.report,
-    }
-    _write_ply(out_dir / "reconstruction.ply", result)
-    write_json(out_dir / "reconstruction.json", result.report)
-    return Reconstructed(scan, result, notes + result.notes)
+def _scan(
+    scenario: Scenario, out_dir: Path, scan_dir: Path | None, progress: bool
+) -> tuple[Path, ScanRecord, list[str]]:
+    """The scan to use: the given one, or OUT/scan (reused when it matches, else made)."""
+    if scan_dir is not None:
+        return Path(scan_dir), load_scan(scan_dir), []
+    scan_dir = out_dir / "scan"
+    existing = read_json(scan_dir / "scan.json")
+    if existing is not None and existing.get("fingerprint") == scenario.scan_fingerprint():
+        return scan_dir, load_scan(scan_dir), [f"reusing the scan in {scan_dir}"]
+    notes = [f"the scan in {scan_dir} was made with other settings: scanned again"] if existing else []
+    return scan_dir, record_scan(scenario, scan_dir, progress=progress).scan, notes
 
 
 def _reconstruction_fingerprint(scenario: Scenario, scan_fp: str, handeye: dict) -> str:

@@ -11,6 +11,7 @@ import hashlib
 import json
 import os
 import shutil
+import threading
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -35,7 +36,7 @@ def cache_dir() -> Path:
 def temporary_path(path: Path, suffix: str = "") -> Path:
     """The hidden name beside ``path`` that its content is written to before the rename."""
     path = Path(path)
-    return path.with_name(f".{path.name}.tmp-{os.getpid()}{suffix}")
+    return path.with_name(f".{path.name}.tmp-{os.getpid()}-{threading.get_ident()}{suffix}")
 
 
 @contextmanager

@@ -320,7 +320,7 @@ def _check_symmetries(info: ModelInfo, mesh_mm: trimesh.Trimesh, where: str) -> 
     """Each declared symmetry maps the surface onto itself within 1 % of the diameter."""
     import open3d as o3d  # only here: the catalogue is otherwise light to import
 
-    samples, _ = trimesh.sample.sample_surface_even(mesh_mm, 200, seed=0)
+    samples, _ = trimesh.sample.sample_surface(mesh_mm, 200, seed=0)
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
         o3d.core.Tensor(np.asarray(mesh_mm.vertices), dtype=o3d.core.float32),

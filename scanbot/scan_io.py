@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import shutil
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -62,7 +62,9 @@ def frame_meta(frame: Frame, file_name: str, target_instance_id: int) -> dict:
 
 class ScanWriter:
     """Writes frames as they arrive (PNG encoding on worker threads) and publishes the scan on
-    ``commit``; ``abort`` (or leaving the with-block by an exception) leaves nothing behind."""
+    ``commit``; ``abort`` (or leaving the with-block by an exception) leaves nothing behind. It
+    keeps the images as written, so that the scan it returns reads them without decoding the
+    PNGs again (bit for bit what reading them back gives)."""
 
     def __init__(self, out_dir: Path, *, header: dict) -> None:
         self.out_dir = Path(out_dir)
@@ -73,6 +75,7 @@ class ScanWriter:
             (self.staging / sub).mkdir(parents=True)
         self.header = header
         self.frames: list[dict] = []
+        self._kept: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="png-writer")
         self._jobs: list[Future] = []
 
@@ -94,8 +97,9 @@ class ScanWriter:
         self._jobs.append(self._pool.submit(self._write, f"depth/{name}", depth_units, PNG_FAST))
         self._jobs.append(self._pool.submit(self._write, f"mask/{name}", frame.mask, PNG_MASK))
         self.frames.append(frame_meta(frame, name, self.header["target_instance_id"]))
+        self._kept[frame.index] = (frame.rgb, depth_units, frame.mask)
 
-    def commit(self) -> Path:
+    def commit(self) -> ScanRecord:
         """Finish the writes, check the scan saw its object, and move it into place."""
         try:
             for job in self._jobs:
@@ -112,7 +116,9 @@ class ScanWriter:
             raise
         finally:
             self._pool.shutdown(wait=True)
-        return self.out_dir
+        record = load_scan(self.out_dir)
+        record.kept = self._kept
+        return record
 
     def abort(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -150,18 +156,25 @@ class ScanRecord(ScanMeta):
     path: Path
     meta: dict
     intrinsics: Intrinsics
+    kept: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict, repr=False)
 
     def load_frame(self, index: int) -> Frame:
+        """Frame ``index``: its images from the PNGs, or as the writer kept them (rgb, depth in
+        depth-scale units, mask), which is the same."""
         f = self.frames[index]
-        rgb = cv2.imread(str(self.path / f["rgb"]), cv2.IMREAD_COLOR)
-        depth = cv2.imread(str(self.path / f["depth"]), cv2.IMREAD_UNCHANGED)
-        mask = cv2.imread(str(self.path / f["mask"]), cv2.IMREAD_UNCHANGED)
-        if rgb is None or depth is None or mask is None:
-            raise ScanError(f"frame {index} of {self.path} has missing or unreadable images")
+        if index in self.kept:
+            rgb, depth, mask = self.kept[index]
+        else:
+            bgr = cv2.imread(str(self.path / f["rgb"]), cv2.IMREAD_COLOR)
+            depth = cv2.imread(str(self.path / f["depth"]), cv2.IMREAD_UNCHANGED)
+            mask = cv2.imread(str(self.path / f["mask"]), cv2.IMREAD_UNCHANGED)
+            if bgr is None or depth is None or mask is None:
+                raise ScanError(f"frame {index} of {self.path} has missing or unreadable images")
+            rgb = bgr[..., ::-1].copy()
         return Frame(
             index=f["index"],
             time_s=f["time_s"],
-            rgb=rgb[..., ::-1].copy(),
+            rgb=rgb,
             depth_m=depth.astype(np.float32) * np.float32(self.meta["depth_scale_m"]),
             mask=mask,
             joints_rad=np.asarray(f["joints_rad"]),

@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent / "scanbot"
 MAX_LINES = 400
 # bottom to top: a module may import its own layer or those below, never above
 LAYERS = (
-    ("scanbot", "scanbot.errors", "scanbot.io"),
+    ("scanbot", "scanbot.errors", "scanbot.io", "scanbot.timing"),
     ("scanbot.config",),
     ("scanbot.geometry",),
     ("scanbot.models", "scanbot.robot_description"),

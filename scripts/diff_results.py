@@ -13,7 +13,7 @@ import argparse
 import json
 import sys
 
-TIMING_KEYS = {"time_s", "ransac_s", "template_build_s", "match_time_per_frame_s", "load_time_s"}
+TIMING_KEYS = {"time_s", "ransac_s", "template_build_s", "match_time_per_frame_s", "load_time_s", "timings"}
 TIMING_SUFFIXES = ("_time_s", "time_per_frame_s")
 
 

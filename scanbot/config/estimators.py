@@ -94,6 +94,7 @@ class EstimationSpec:
     single_frame: int | None = param(None, at_least(0))  # null = the middle of the estimator's views
     candidates_per_view: int = param(3, at_least(1))  # per-view estimates handed to fusion
     model_spacing_m: float = param(0.0015, positive)  # model surface samples for ICP and PPF
+    workers: int = param(2, within(1, 64))  # estimators run side by side on this many threads
 
     def check(self) -> None:
         for key, names, known in (

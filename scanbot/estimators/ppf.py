@@ -22,14 +22,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import open3d as o3d
 
 from scanbot.config import PPFSpec
 from scanbot.estimators.base import Estimate, Estimator, ModelCloud, register
 from scanbot.estimators.refine import select_and_polish
 from scanbot.geometry.se3 import make_T, project_to_so3, rotation_distance
 from scanbot.io import atomic_path, cache_dir, digest
+from scanbot.lazy import lazy_module
 from scanbot.perception.views import ObjectCloud
+
+o3d = lazy_module("open3d")  # imported on first use
 
 TWO_PI = 2 * np.pi
 TABLE_FORMAT = "ppf/2"
@@ -260,9 +262,14 @@ class PPFEstimator(Estimator):
     spec_class = PPFSpec
     min_points = 30
 
+    def __init__(self, spec: PPFSpec, *, model: ModelCloud, context) -> None:
+        super().__init__(spec, model=model, context=context)
+        # once, shared by every view; whether it came from the cache is no result, so not reported
+        self.table, _ = load_or_train(model, spec)
+
     def _estimate_cloud(self, cloud: ObjectCloud) -> Estimate:
         spec, model = self.spec, self.model
-        ppf, cached = load_or_train(model, spec)
+        ppf = self.table
         points, normals = subsample(cloud.points_base, cloud.normals_base, ppf.dist_step)
         if len(points) < 6:
             return Estimate(
@@ -280,7 +287,6 @@ class PPFEstimator(Estimator):
         details = {
             "model_points": len(ppf.points),
             "scene_points": len(points),
-            "table_from_cache": cached,
             "clusters": len(clusters),
             "top_votes": clusters[0][1],
         }

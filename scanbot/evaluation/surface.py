@@ -4,12 +4,14 @@ the surface the cameras could see."""
 from __future__ import annotations
 
 import numpy as np
-import open3d as o3d
 import trimesh
 from scipy.spatial import cKDTree
 
 from scanbot.geometry.camera import Intrinsics
 from scanbot.geometry.se3 import inv_T, transform_points
+from scanbot.lazy import lazy_module
+
+o3d = lazy_module("open3d")  # imported on first use
 
 
 def _scene(mesh: trimesh.Trimesh) -> o3d.t.geometry.RaycastingScene:

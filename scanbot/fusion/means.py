@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scanbot.geometry.se3 import make_T, so3_exp, so3_log
+from scanbot.geometry.se3 import make_T, so3_exp, so3_log_batch
 
 
 def _weights(n: int, weights: np.ndarray | None) -> np.ndarray:
@@ -36,10 +36,11 @@ def karcher_mean(
     and R_a <- R_a exp(r) (eq. 9) until |r| < tol_rad.
     """
     R = np.asarray(rotations, dtype=float)
-    w = _weights(len(R), weights)
-    Ra = so3_exp(sum(wi * so3_log(Ri) for wi, Ri in zip(w, R, strict=True)))
+    w = _weights(len(R), weights)[:, None]
+    # batched logarithms; the weighted terms are summed in order, as the sum of eq. (7)-(8) reads
+    Ra = so3_exp(sum(w * so3_log_batch(R)))
     for _ in range(max_iterations):
-        r = sum(wi * so3_log(Ra.T @ Ri) for wi, Ri in zip(w, R, strict=True))
+        r = sum(w * so3_log_batch(Ra.T @ R))
         Ra = Ra @ so3_exp(r)
         if np.linalg.norm(r) < tol_rad:
             break

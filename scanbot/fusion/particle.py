@@ -21,13 +21,24 @@ import numpy as np
 
 from scanbot.config import ParticleSpec
 from scanbot.fusion.base import FusionResult, FusionStrategy, ViewEstimates, register
-from scanbot.fusion.means import pose_mean
-from scanbot.geometry.se3 import make_T, rotation_distance, so3_exp
+from scanbot.fusion.means import chordal_mean, karcher_mean, weighted_translation_mean
+from scanbot.geometry.se3 import make_T, norms, so3_exp_batch, so3_log_batch
 from scanbot.geometry.symmetry import align_to_symmetric
 
 
-def _perturb(T: np.ndarray, rng: np.random.Generator, sigma_t: float, sigma_r: float) -> np.ndarray:
-    return make_T(T[:3, :3] @ so3_exp(rng.normal(0.0, sigma_r, 3)), T[:3, 3] + rng.normal(0.0, sigma_t, 3))
+def _perturb(
+    R: np.ndarray, t: np.ndarray, rng: np.random.Generator, sigma_t: float, sigma_r: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each pose (rotations (n, 3, 3), translations (n, 3)) moved by a random rotation of
+    sigma_r per axis (rad, in the pose's frame) and a random translation of sigma_t (m). Draws,
+    per pose, three rotation then three translation normals."""
+    z = rng.standard_normal((len(R), 6))
+    return R @ so3_exp_batch(sigma_r * z[:, :3]), t + sigma_t * z[:, 3:]
+
+
+def _stack(poses: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    T = np.asarray(poses, float).reshape(-1, 4, 4)
+    return T[:, :3, :3].copy(), T[:, :3, 3].copy()
 
 
 @register
@@ -58,21 +69,22 @@ class ParticleFusion(FusionStrategy):
         seed: int,
     ) -> FusionResult:
         rng = np.random.default_rng(seed)
-        P = self._points(diameter_m, centre_obj)
+        P_t = self._points(diameter_m, centre_obj).T  # (3, 4)
         first = views[0].candidates
         w0 = np.array([s for _, s in first], dtype=float) + 1e-9
         picks = rng.choice(len(first), size=self.k, p=w0 / w0.sum())
-        particles = [_perturb(first[i][0], rng, 5 * self.diffusion_m, 5 * self.diffusion_rad) for i in picks]
+        R0, t0 = _stack([T for T, _ in first])
+        R, t = _perturb(R0[picks], t0[picks], rng, 5 * self.diffusion_m, 5 * self.diffusion_rad)
         converged_at = None
-        belief = particles
-        for t, view in enumerate(views[1:], start=2):
-            particles = [
-                _perturb(T, rng, self.diffusion_m, self.diffusion_rad) for T in particles
-            ]  # prediction
-            ref = pose_mean(particles[:: max(1, self.k // 50)])
+        belief = (R, t)
+        for step, view in enumerate(views[1:], start=2):
+            R, t = _perturb(R, t, rng, self.diffusion_m, self.diffusion_rad)  # prediction
+            sub = slice(None, None, max(1, self.k // 50))
+            ref = make_T(karcher_mean(R[sub]), weighted_translation_mean(t[sub]))
             obs = [(align_to_symmetric(ref, T, symmetries), s) for T, s in view.candidates]
-            st = np.array([T[:3, :3] @ P.T + T[:3, 3:4] for T in particles])  # (k, 3, 4) particle points
-            ob = np.array([T[:3, :3] @ P.T + T[:3, 3:4] for T, _ in obs])  # (m, 3, 4)
+            R_obs, t_obs = _stack([T for T, _ in obs])
+            st = R @ P_t + t[:, :, None]  # (k, 3, 4) particle points
+            ob = R_obs @ P_t + t_obs[:, :, None]  # (m, 3, 4)
             w = np.array([max(s, 1e-6) for _, s in obs])
             d2 = ((st[:, None] - ob[None]) ** 2).sum(axis=(2, 3))  # (k, m) summed over the four points
             like = (w[None] * np.exp(-0.5 * d2 * w[None] / self.sigma**2)).sum(
@@ -84,19 +96,19 @@ class ParticleFusion(FusionStrategy):
             # systematic resampling to k - k_a, plus k_a drawn from the observations
             positions = (rng.random() + np.arange(self.k - self.k_a)) / (self.k - self.k_a)
             idx = np.minimum(np.searchsorted(np.cumsum(weights), positions), self.k - 1)
-            resampled = [particles[i] for i in idx]
+            resampled = (R[idx], t[idx])
             if converged_at is None:  # the belief: the resampled particles, before the fresh draws
-                spread_m, spread_rad = self._spread(resampled)
+                spread_m, spread_rad = self._spread(*resampled)
                 if spread_m <= self.converged_m and spread_rad <= self.converged_rad:
-                    converged_at = t
+                    converged_at = step
             draws = rng.choice(len(obs), size=self.k_a, p=w / w.sum())
-            particles = resampled + [
-                _perturb(obs[j][0], rng, self.diffusion_m, self.diffusion_rad) for j in draws
-            ]
+            R_new, t_new = _perturb(R_obs[draws], t_obs[draws], rng, self.diffusion_m, self.diffusion_rad)
+            R, t = np.concatenate([resampled[0], R_new]), np.concatenate([resampled[1], t_new])
             belief = resampled
-        mean = pose_mean(belief)
-        spread_m, spread_rad = self._spread(belief)
-        close = np.mean([np.linalg.norm(T[:3, 3] - mean[:3, 3]) < 2 * self.converged_m for T in belief])
+        R_b, t_b = belief
+        mean = make_T(karcher_mean(R_b), weighted_translation_mean(t_b))
+        spread_m, spread_rad = self._spread(R_b, t_b)
+        close = np.mean(norms(t_b - mean[:3, 3]) < 2 * self.converged_m)
         return FusionResult(
             mean,
             float(close),
@@ -108,11 +120,10 @@ class ParticleFusion(FusionStrategy):
             },
         )
 
-    def _spread(self, particles: list[np.ndarray]) -> tuple[float, float]:
+    def _spread(self, R: np.ndarray, t: np.ndarray) -> tuple[float, float]:
         """(RMS distance of the particle positions from their mean, mean rotation angle from the
         particles' mean rotation); the rotation part is compared after the translation part."""
-        mean = pose_mean(particles[:: max(1, len(particles) // 60)], method="chordal")
-        t = np.array([T[:3, 3] for T in particles])
+        mean_R = chordal_mean(R[:: max(1, len(R) // 60)])
         spread_t = float(np.sqrt(((t - t.mean(0)) ** 2).sum(1).mean()))
-        spread_r = float(np.mean([rotation_distance(T[:3, :3], mean[:3, :3]) for T in particles[::5]]))
+        spread_r = float(np.mean(norms(so3_log_batch(np.swapaxes(R[::5], 1, 2) @ mean_R))))
         return spread_t, spread_r

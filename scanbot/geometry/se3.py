@@ -47,6 +47,30 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(R).as_rotvec()
 
 
+def so3_exp_batch(w: np.ndarray) -> np.ndarray:
+    """so3_exp of each row: rotation vectors, shape (N, 3) -> rotations, shape (N, 3, 3); equal
+    to so3_exp row by row, bit for bit."""
+    return Rotation.from_rotvec(np.asarray(w, float).reshape(-1, 3)).as_matrix()
+
+
+def so3_log_batch(R: np.ndarray) -> np.ndarray:
+    """so3_log of each matrix: shape (N, 3, 3) -> (N, 3); equal to so3_log one by one."""
+    return Rotation.from_matrix(np.asarray(R, float).reshape(-1, 3, 3)).as_rotvec()
+
+
+def norms(V: np.ndarray) -> np.ndarray:
+    """Euclidean norm of each row, shape (N, 3) -> (N,), equal to np.linalg.norm of each row (a
+    dot product per row, as norm computes it for one vector)."""
+    V = np.asarray(V, float)
+    return np.sqrt((V[:, None, :] @ V[:, :, None])[:, 0, 0])
+
+
+def rotation_distances(R1: np.ndarray, R2: np.ndarray) -> np.ndarray:
+    """Eq. (3) between R1, shape (3, 3), and each of R2, shape (N, 3, 3): shape (N,), equal to
+    rotation_distance one by one."""
+    return norms(so3_log_batch(R1.T @ np.asarray(R2, float)))
+
+
 def rotation_angle(R: np.ndarray) -> float:
     """theta(R) of eq. (5), in rad, computed stably from the rotation vector."""
     return float(np.linalg.norm(so3_log(R)))

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from scanbot.geometry.se3 import make_T, rotation_distance, so3_exp
+from scanbot.geometry.se3 import make_T, rotation_distances, so3_exp
 
 # BOP's discretization of continuous symmetries (bop_toolkit_lib.misc.get_symmetry_transformations,
 # max_sym_disc_step of the BOP19 evaluation): the farthest vertex travels at most this fraction of
@@ -41,11 +41,16 @@ def symmetry_transforms(
     return [C @ D for D in disc for C in cont]
 
 
+def _stack(symmetries: list[np.ndarray]) -> np.ndarray:
+    return np.asarray(symmetries, float).reshape(-1, 4, 4)
+
+
 def symmetric_rotation_distance(Ra: np.ndarray, Rb: np.ndarray, symmetries: list[np.ndarray]) -> float:
     """Eq. (3) between Ra and the nearest symmetric equivalent of Rb (rad)."""
-    return min(rotation_distance(Ra, Rb @ S[:3, :3]) for S in symmetries)
+    return float(rotation_distances(Ra, Rb @ _stack(symmetries)[:, :3, :3]).min())
 
 
 def align_to_symmetric(T_ref: np.ndarray, T: np.ndarray, symmetries: list[np.ndarray]) -> np.ndarray:
-    """T @ S for the symmetry S that brings T's rotation nearest T_ref's."""
-    return min((T @ S for S in symmetries), key=lambda C: rotation_distance(T_ref[:3, :3], C[:3, :3]))
+    """T @ S for the symmetry S that brings T's rotation nearest T_ref's (the first, on ties)."""
+    candidates = T @ _stack(symmetries)
+    return candidates[int(np.argmin(rotation_distances(T_ref[:3, :3], candidates[:, :3, :3])))]

@@ -16,16 +16,18 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-import open3d as o3d
 
 from scanbot.config import ReconstructionSpec, SegmentationSpec
 from scanbot.errors import ReconstructionError
 from scanbot.geometry.camera import Intrinsics
 from scanbot.geometry.se3 import project_to_so3, transform_points
 from scanbot.kinematics import ur5
+from scanbot.lazy import lazy_module
 from scanbot.perception.icp import trimmed_icp
 from scanbot.perception.segment import segment_object
 from scanbot.sim.scan import Frame
+
+o3d = lazy_module("open3d")  # imported on first use
 
 
 @dataclass

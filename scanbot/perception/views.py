@@ -8,6 +8,7 @@ fuses for that frame.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -91,12 +92,16 @@ class ViewSource:
         self._loaded = dict(loaded or {})
         self._keep = set(keep or ())
         self._views: dict[int, View] = {}
+        self._lock = threading.Lock()  # estimators on other threads share the kept views
 
     def view(self, index: int) -> View:
-        if index in self._views:
-            return self._views[index]
-        frame = self._loaded.get(index) or self.scan.load_frame(index)
-        view = View(frame, **self._args)
         if index in self._keep:
-            self._views[index] = view
-        return view
+            with self._lock:
+                if index not in self._views:
+                    self._views[index] = self._make(index)
+                return self._views[index]
+        return self._make(index)
+
+    def _make(self, index: int) -> View:
+        frame = self._loaded.get(index) or self.scan.load_frame(index)
+        return View(frame, **self._args)

@@ -4,14 +4,17 @@ and a smooth time parameterization the servos follow."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from scanbot.config import TrajectorySpec
 from scanbot.errors import IKError
 from scanbot.geometry.se3 import inv_T, look_at
 from scanbot.kinematics import UR5Kinematics
+
+if TYPE_CHECKING:
+    from scipy.interpolate import CubicSpline
 
 
 def arc_view_poses(spec: TrajectorySpec, target_base: np.ndarray) -> list[np.ndarray]:
@@ -65,7 +68,7 @@ def plan_scan(
         waypoints.append(q)
     waypoints = np.unwrap(np.array(waypoints), axis=0)
     times = np.linspace(0.0, spec.duration_s, spec.waypoints)
-    traj = JointTrajectory(times, waypoints, CubicSpline(times, waypoints, axis=0, bc_type="clamped"))
+    traj = JointTrajectory(times, waypoints, _cubic_spline()(times, waypoints, axis=0, bc_type="clamped"))
     speed = traj.max_speed_rad_s()
     if np.any(speed > kin.v_max):
         j = int(np.argmax(speed / kin.v_max))
@@ -74,3 +77,9 @@ def plan_scan(
             "raise 'trajectory.duration_s' or narrow the azimuth range"
         )
     return traj
+
+
+def _cubic_spline():
+    from scipy.interpolate import CubicSpline  # imported on first use: 0.3 s of scipy
+
+    return CubicSpline

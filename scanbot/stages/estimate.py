@@ -9,6 +9,7 @@ their specs from the scenario's ``estimators`` and ``fusion`` sections.
 from __future__ import annotations
 
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,6 +22,7 @@ from scanbot.models import get_model, load_mesh
 from scanbot.perception.views import ViewSource
 from scanbot.stages.reconstruct import ReconstructionResult
 from scanbot.stages.results import RESULTS_FORMAT, Truth, entry
+from scanbot.timing import Timings
 from scanbot.viz.rerun_log import RerunLog
 from scanbot.viz.stage_log import log_estimates, log_view_estimate
 
@@ -59,10 +61,18 @@ def estimate_all(
     fusion: list[str] | None = None,
     rlog: RerunLog | None = None,
     progress: bool = False,
+    timings: Timings | None = None,
 ) -> dict:
     """Every estimator (``names``, default the scenario's) in single and multi view, and every
     fusion strategy (``fusion``, default the scenario's) over its per-view estimates: the
-    ``estimators`` part of results.json (nothing is written)."""
+    ``estimators`` part of results.json (nothing is written). Stage times go into ``timings``.
+
+    The work is a set of independent tasks (each estimator on each of its views; then each
+    multi-view estimate and each fusion), run on ``estimation.workers`` threads: numpy, cKDTree
+    and OpenCV release the GIL, so both cores work. Every task is a pure function of its inputs,
+    and the results are collected in a fixed order: the same as a sequential run, bit for bit.
+    """
+    timings = Timings() if timings is None else timings
     names = list(setup.estimation.estimators if names is None else names)
     fusion = list(setup.estimation.fusion if fusion is None else fusion)
     info = get_model(scan.target["model"])
@@ -77,72 +87,143 @@ def estimate_all(
         keep=set(scan.keyframes),
     )
     context = EstimatorContext(scan.intrinsics, setup.standoff_m, progress)
-    results = {}
-    for name in names:
-        results[name] = estimate_one(name, views, rec, setup, truth, fusion, context, rlog=rlog)
+    with timings.measure("estimator_setup_s"):
+        estimators = {
+            n: get_estimator_class(n)(setup.estimators[n], model=model, context=context) for n in names
+        }
+    workers = setup.estimation.workers
+    with (
+        ThreadPoolExecutor(max_workers=workers, thread_name_prefix="estimate")
+        if workers > 1
+        else _Inline() as pool
+    ):
+        with timings.measure("views_s"):
+            per_view = _per_view(estimators, views, pool, progress, timings)
         if rlog:
+            for name, estimates in per_view.items():
+                for i, (est, _, _) in estimates.items():
+                    log_view_estimate(rlog, name, views.view(i), est)
+        with timings.measure("multi_and_fusion_s"):
+            pending = {
+                n: _submit_entries(n, estimators[n], per_view[n], views, rec, setup, truth, fusion, pool)
+                for n in names
+            }
+            results = {n: collect() for n, collect in pending.items()}
+    if rlog:
+        for name in names:
             log_estimates(rlog, name, results[name], load_mesh(info))
     return results
 
 
-def estimate_one(
+class _Inline:
+    """An executor that runs each task at once, on the calling thread (estimation.workers = 1)."""
+
+    def submit(self, fn, *args, **kwargs) -> Future:
+        future: Future = Future()
+        future.set_result(fn(*args, **kwargs))
+        return future
+
+    def __enter__(self) -> _Inline:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+
+def view_indices(estimator, scan) -> list[int]:
+    """The frames an estimator estimates on, in order."""
+    return list(scan.keyframes) if estimator.views == "keyframes" else list(range(len(scan.frames)))
+
+
+def _per_view(estimators: dict, views: ViewSource, pool, progress: bool, timings: Timings) -> dict:
+    """Every estimator's estimate on every one of its views, {name: {index: (Estimate, the
+    view's time, its believed T_base_cam)}}. Image estimators go first: their tasks are short
+    and release the GIL."""
+    order = sorted(estimators, key=lambda n: estimators[n].views != "frames")
+
+    def task(estimator, i: int) -> tuple[Estimate, float, np.ndarray]:
+        view = views.view(i)
+        return estimator.estimate_view(view), view.time_s, view.T_base_cam
+
+    jobs = {
+        name: [
+            (i, pool.submit(task, estimators[name], i)) for i in view_indices(estimators[name], views.scan)
+        ]
+        for name in order
+    }
+    total = sum(len(j) for j in jobs.values())
+    out = {}
+    with tqdm(total=total, desc="estimate", unit="view", disable=not progress) as bar:
+        for name in estimators:
+            out[name] = {}
+            for i, future in jobs[name]:
+                out[name][i] = future.result()
+                bar.update(1)
+            timings[f"{name}_view_s_sum"] = sum(e.time_s for e, _, _ in out[name].values())
+    return out
+
+
+def _submit_entries(
     name: str,
+    estimator,
+    seen: dict[int, tuple[Estimate, float, np.ndarray]],
     views: ViewSource,
     rec: ReconstructionResult,
     setup: EstimationSetup,
     truth: Truth,
     fusion: list[str],
-    context: EstimatorContext,
-    *,
-    rlog: RerunLog | None = None,
-) -> dict:
-    """One estimator's entries: ``single``, ``multi`` and ``fusion`` (one per strategy)."""
-    cls = get_estimator_class(name)
-    estimator = cls(setup.estimators[name], model=truth.model, context=context)
-    scan = views.scan
-    indices = list(scan.keyframes) if cls.views == "keyframes" else list(range(len(scan.frames)))
-    per_view: dict[int, Estimate] = {}
-    view_estimates: list[ViewEstimates] = []
+    pool,
+):
+    """Submit one estimator's single, multi and fusion entries; returns the function that
+    collects them: {"single", "multi", "fusion": {strategy: entry}}. ``seen``: its per-view
+    estimates with each view's time and believed camera pose."""
+    per_view = {i: est for i, (est, _, _) in seen.items()}
+    indices = list(per_view)
     top = setup.estimation.candidates_per_view
-    for i in tqdm(indices, desc=name, unit="view", disable=not context.progress or len(indices) < 30):
-        view = views.view(i)
-        est = per_view[i] = estimator.estimate_view(view)
-        candidates = [(T, float(np.clip(s, 0.0, 1.0))) for T, s in est.candidates[:top]]
-        view_estimates.append(ViewEstimates(i, view.time_s, view.T_base_cam, candidates))
-        if rlog:
-            log_view_estimate(rlog, name, view, est)
-
-    extras = estimator.entry_extras()
+    view_estimates = [
+        ViewEstimates(
+            i, time_s, T_base_cam, [(T, float(np.clip(s, 0.0, 1.0))) for T, s in est.candidates[:top]]
+        )
+        for i, (est, time_s, T_base_cam) in seen.items()
+    ]
     single_index = setup.estimation.single_frame
     if single_index is None:
         single_index = indices[len(indices) // 2]
-    if single_index not in per_view:
-        per_view[single_index] = estimator.estimate_view(views.view(single_index))
-    single_cloud = views.view(single_index).cloud if cls.views == "keyframes" else None
-    single = entry(
-        per_view[single_index],
-        truth,
-        frames=[single_index],
-        points=0 if single_cloud is None else len(single_cloud.points_base),
-        camera_frame=single_index,
-    )
 
-    fused: dict[str, dict] = {}
-    for strategy in dict.fromkeys([*fusion, *([cls.multi_view] if cls.multi_view in STRATEGIES else [])]):
-        fused[strategy] = fuse(strategy, view_estimates, setup, truth)
-    if cls.multi_view == "reconstruction":
+    def single_entry() -> dict:
+        est = per_view.get(single_index) or estimator.estimate_view(views.view(single_index))
+        cloud = views.view(single_index).cloud if estimator.views == "keyframes" else None
+        points = 0 if cloud is None else len(cloud.points_base)
+        return entry(est, truth, frames=[single_index], points=points, camera_frame=single_index)
+
+    def multi_entry() -> dict:
         cloud = rec.cloud
-        multi = entry(
+        return entry(
             estimator.estimate_cloud(cloud), truth, frames=cloud.frames, points=len(cloud.points_base)
         )
-    else:
-        multi = dict(fused[cls.multi_view])
-        multi["frames"] = list(multi["details"].get("frames", []))
-        multi["time_s"] = sum(e.time_s for e in per_view.values()) + fused[cls.multi_view]["time_s"]
-    out = {"single": {**single, **extras}, "multi": {**multi, **extras}}
-    if fusion:
-        out["fusion"] = {s: fused[s] for s in fusion}
-    return out
+
+    strategies = list(
+        dict.fromkeys([*fusion, *([estimator.multi_view] if estimator.multi_view in STRATEGIES else [])])
+    )
+    single_job = pool.submit(single_entry)
+    multi_job = pool.submit(multi_entry) if estimator.multi_view == "reconstruction" else None
+    fusion_jobs = {s: pool.submit(fuse, s, view_estimates, setup, truth) for s in strategies}
+
+    def collect() -> dict:
+        fused = {s: job.result() for s, job in fusion_jobs.items()}
+        if multi_job is not None:
+            multi = multi_job.result()
+        else:  # the strategy's entry, with what it took: every view's estimate and the fusion
+            multi = dict(fused[estimator.multi_view])
+            multi["frames"] = list(multi["details"].get("frames", []))
+            multi["time_s"] = sum(e.time_s for e in per_view.values()) + multi["time_s"]
+        extras = estimator.entry_extras()
+        out = {"single": {**single_job.result(), **extras}, "multi": {**multi, **extras}}
+        if fusion:
+            out["fusion"] = {s: fused[s] for s in fusion}
+        return out
+
+    return collect
 
 
 def fuse(strategy: str, views: list[ViewEstimates], setup: EstimationSetup, truth: Truth) -> dict:

@@ -12,7 +12,7 @@ from tqdm import tqdm
 from scanbot import __version__
 from scanbot.config import Scenario
 from scanbot.robot_description import JOINT_NAMES
-from scanbot.scan_io import DEPTH_SCALE_M, SCAN_FORMAT, MemoryScan, ScanWriter
+from scanbot.scan_io import DEPTH_SCALE_M, SCAN_FORMAT, MemoryScan, ScanRecord, ScanWriter
 from scanbot.sim.scan import Scanner
 from scanbot.viz.rerun_log import RerunLog
 from scanbot.viz.stage_log import log_scan_frame, log_scan_scene
@@ -48,6 +48,7 @@ class ScanSummary:
     frames_with_target: int
     wall_s: float
     warnings: list[str] = field(default_factory=list)
+    scan: ScanRecord | None = None  # the scan written, its images still in memory
 
 
 def record_scan(
@@ -70,10 +71,10 @@ def record_scan(
             seen += bool((frame.mask == world.target.instance_id).any())
             if rlog:
                 log_scan_frame(rlog, world, frame, world.T_tool_cam)
-        writer.commit()
+        record = writer.commit()
     n = len(scanner.times_s)
     warnings = [f"the target is out of view in {n - seen} of {n} frames"] if seen < n else []
-    return ScanSummary(Path(out_dir), n, seen, time.perf_counter() - start, warnings)
+    return ScanSummary(Path(out_dir), n, seen, time.perf_counter() - start, warnings, record)
 
 
 def capture_scan(scenario: Scenario) -> MemoryScan:

@@ -19,19 +19,20 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
-import rerun as rr
-from rerun.urdf import UrdfTree
 
 from scanbot.geometry.camera import Intrinsics
 from scanbot.geometry.se3 import transform_points
 from scanbot.io import replace_path, temporary_path
+from scanbot.lazy import lazy_module
 from scanbot.robot_description import JOINT_NAMES, cmeel_prefix, urdf_text_for_rerun
+
+rr = lazy_module("rerun")  # imported when a recording is opened
 
 BASE_FRAME = "base_link"
 DEPTH_UNITS_PER_M = 10000.0
 
 
-def _transform(T_parent_child: np.ndarray, parent: str, child: str) -> rr.Transform3D:
+def _transform(T_parent_child: np.ndarray, parent: str, child: str):
     return rr.Transform3D(
         translation=T_parent_child[:3, 3],
         mat3x3=T_parent_child[:3, :3],
@@ -74,6 +75,8 @@ class RerunLog:
             urdf = Path(tmp) / "ur5.urdf"
             urdf.write_text(urdf_text_for_rerun())
             self.rec.log_file_from_path(urdf, entity_path_prefix="world/robot", static=True)
+            from rerun.urdf import UrdfTree
+
             tree = UrdfTree.from_file_path(urdf)
         joints = {j.name: j for j in tree.joints()}
         self._revolute = [joints[name] for name in JOINT_NAMES]

@@ -1,0 +1,157 @@
+"""The main job's speed against the render yardstick, measured in the same script run.
+
+    python scripts/bench_run.py [--scenario scenes/default.yaml] [--repeats 3]
+
+1. The yardstick: a plain ``mujoco.Renderer`` RGB pass + depth pass of example-robot-data's UR5
+   (collision meshes) and a box at 640x480, as ../shared/tools/render_yardstick.py measures it
+   (re-implemented here so that the benchmark runs on its own), in ms per frame; times the
+   scan's frame count gives the render time of the scan.
+2. ``import scanbot.cli, scanbot.commands`` in a fresh interpreter (what every command pays).
+3. ``scanbot run SCENARIO`` into a new --out, every estimator and fusion strategy, caches warm
+   (LINE-2D templates, PPF table, hand-eye calibration from the user cache; a warm-up run fills
+   them), as a subprocess: its wall time, the median of --repeats.
+4. The per-stage breakdown of that run (results.json's "timings") and the ratio of the whole
+   run to the yardstick.
+Targets (issue 12): whole run <= 1.2 x the yardstick render of the scan; import <= 1 s; per
+stage: PCA + ICP <= 10 ms, PPF + ICP <= 50 ms on the reconstruction, each fusion <= 100 ms,
+LINE-2D <= 15 ms per frame, reconstruction of 15 keyframes <= 1 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def yardstick_ms(frames: int = 30) -> float:
+    """ms per frame of a mujoco.Renderer RGB + depth render of the UR5 and a box, 640x480."""
+    import mujoco
+    import numpy as np
+
+    base = f"{sysconfig.get_paths()['purelib']}/cmeel.prefix/share/example-robot-data/robots/ur_description"
+    urdf = open(f"{base}/urdf/ur5_robot.urdf").read()
+    urdf = re.sub(
+        r'filename="package://[^"]*/(\w+)\.(dae|stl)"',
+        lambda m: f'filename="{base}/meshes/ur5/collision/{m.group(1)}.stl"',
+        urdf,
+    )
+    m = mujoco.MjModel.from_xml_string(urdf)
+    with tempfile.TemporaryDirectory() as tmp:
+        mujoco.mj_saveLastXML(f"{tmp}/ur5.xml", m)
+        xml = open(f"{tmp}/ur5.xml").read()
+    xml = xml.replace(
+        "<worldbody>",
+        '<worldbody><light pos="0 0 3" dir="0 0 -1"/><geom type="plane" size="2 2 .1" pos="0 0 -0.01"/>'
+        '<geom type="box" size=".05 .03 .02" pos=".5 .2 .02" rgba="0 0 1 1"/>'
+        '<camera name="c" pos="0.5 0.2 0.6" xyaxes="1 0 0 0 1 0" fovy="45"/>',
+    )
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    r = mujoco.Renderer(m, 480, 640)
+    rng = np.random.default_rng(0)
+    t0 = time.perf_counter()
+    for _ in range(frames):
+        d.qpos[:] = rng.uniform(-0.3, 0.3, 6)
+        mujoco.mj_forward(m, d)
+        r.disable_depth_rendering()
+        r.update_scene(d, "c")
+        r.render()
+        r.enable_depth_rendering()
+        r.update_scene(d, "c")
+        r.render()
+    r.close()
+    return (time.perf_counter() - t0) / frames * 1000
+
+
+def import_s() -> float:
+    code = "import time; t = time.perf_counter(); import scanbot.cli, scanbot.commands; print(time.perf_counter() - t)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    return float(out.stdout.strip())
+
+
+def run_once(scenario: Path, out: Path, env: dict) -> tuple[float, dict]:
+    scanbot = Path(sys.executable).parent / "scanbot"
+    t0 = time.perf_counter()
+    subprocess.run([str(scanbot), "run", str(scenario), "--out", str(out), "--quiet"], check=True, env=env,
+                   stdout=subprocess.DEVNULL, cwd=ROOT)  # fmt: skip
+    wall = time.perf_counter() - t0
+    return wall, json.loads((out / "results.json").read_text())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", type=Path, default=ROOT / "scenes" / "default.yaml")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    env = {**os.environ, "CI": "1"}
+    work = Path(tempfile.mkdtemp(prefix="bench_run-"))
+    try:
+        run_once(args.scenario, work / "warmup", env)  # templates, PPF table, calibration cached
+        runs, yard = [], []
+        imports = [import_s() for _ in range(3)]
+        for k in range(args.repeats):
+            yard.append(yardstick_ms())
+            runs.append(run_once(args.scenario, work / f"run{k}", env))
+        yard.append(yardstick_ms())
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    walls = [w for w, _ in runs]
+    k = walls.index(sorted(walls)[len(walls) // 2])
+    wall, results = runs[k]
+    from scanbot.config import load_scenario
+
+    n_frames = load_scenario(args.scenario).trajectory.frames
+    ystick = statistics.median(yard)
+    render_s = ystick * n_frames / 1000
+    print(
+        f"yardstick: {ystick:.1f} ms/frame (runs: {', '.join(f'{y:.1f}' for y in yard)}); x {n_frames} frames = {render_s:.2f} s"
+    )
+    print(f"import scanbot.cli + scanbot.commands: {statistics.median(imports):.2f} s (median of 3)")
+    print(f"scanbot run {args.scenario.name}: {wall:.2f} s wall (median of {', '.join(f'{w:.2f}' for w in walls)}), "
+          f"{wall / render_s:.2f} x the yardstick (target <= 1.2)")  # fmt: skip
+    t = results["timings"]
+    print("\nstage                          s")
+    for key, value in t.items():
+        print(f"  {key:<28}{value:7.3f}")
+    rest = wall - sum(
+        v
+        for key, v in t.items()
+        if key in ("check_s", "calibration_s", "scan_s", "reconstruction_s", "estimation_s")
+    )
+    print(f"  {'startup, imports, writing':<28}{rest:7.3f}")
+    e = results["estimators"]
+    print("\nper-stage targets")
+    rows = []
+    if "pca" in e:
+        rows.append(("PCA + ICP on the reconstruction", e["pca"]["multi"]["time_s"] * 1000, 10.0, "ms"))
+    if "ppf" in e:
+        rows.append(("PPF + ICP on the reconstruction", e["ppf"]["multi"]["time_s"] * 1000, 50.0, "ms"))
+    for name, modes in e.items():
+        for strategy, entry in modes.get("fusion", {}).items():
+            rows.append((f"fusion {name} + {strategy}", entry["time_s"] * 1000, 100.0, "ms"))
+    if "line2d" in e:
+        rows.append(("LINE-2D match + pose, per frame", t["line2d_view_s_sum"] / n_frames * 1000, 15.0, "ms"))
+    rec = t["reconstruction_s"]
+    rows.append(("reconstruction stage (15 keyframes, load + fuse + report)", rec, 1.0, "s"))
+    rows.append(("import", statistics.median(imports), 1.0, "s"))
+    for label, value, target, unit in rows:
+        print(
+            f"  {label:<58}{value:9.1f} {unit:<3} target <= {target:g} {unit}  {'ok' if value <= target else 'NOT MET'}"
+        )
+
+
+if __name__ == "__main__":
+    main()
