@@ -7,15 +7,18 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from scanbot.calibration import HandEyeResult, load_handeye, write_handeye
+from scanbot.calibration import HandEyeResult, T_tool_cam_for_pipeline, load_handeye, write_handeye
 from scanbot.config import Scenario, to_yaml
 from scanbot.errors import ScanbotError
 from scanbot.estimators import parse_estimator_list
 from scanbot.io import atomic_path, claim_dir, claim_result_dir, digest, read_json, write_json
 from scanbot.models import check_models
+from scanbot.perception.views import ViewSource
 from scanbot.scan_io import ScanRecord, load_scan
+from scanbot.sim.scan import keyframe_indices
+from scanbot.sim.world import intrinsics_of
 from scanbot.stages.calibrate import ensure_handeye, run_calibration
-from scanbot.stages.estimate import EstimationSetup, estimate_all, results_payload
+from scanbot.stages.estimate import Estimation, EstimationSetup, estimation_pool, results_payload
 from scanbot.stages.reconstruct import ReconstructionResult, reconstruct_scan
 from scanbot.stages.scan import ScanSummary, record_scan
 from scanbot.timing import Timings
@@ -97,7 +100,10 @@ def run(
 ) -> tuple[dict, list[str]]:
     """``scanbot run``, the main job: calibration (cached) -> scan -> reconstruction -> every
     estimator, single and multi view, and every fusion strategy; writes results.json. The same
-    command again into the same ``out_dir`` reuses what still matches and replaces the rest."""
+    command again into the same ``out_dir`` reuses what still matches and replaces the rest.
+
+    The stages overlap where their data allow it: each frame's image estimates (LINE-2D) run
+    while the next frames render, and the keyframes' estimates beside the reconstruction."""
     if estimators is not None:
         parse_estimator_list(",".join(estimators))  # unknown names fail before any work
     out_dir = Path(out_dir)
@@ -105,23 +111,45 @@ def run(
     with timings.measure("check_s"):
         claim_dir(out_dir, owned=RUN_ENTRIES, what="run")
         check_scenario_models(scenario)
-    with optional_recording(rerun_path, "run", scenario) as rlog:
-        done = reconstruction_in(scenario, out_dir, rlog=rlog, progress=progress, timings=timings)
+    setup = EstimationSetup.of(scenario)
+    with optional_recording(rerun_path, "run", scenario) as rlog, estimation_pool(setup) as pool:
+        with timings.measure("calibration_s"):
+            handeye, source = _handeye(scenario, out_dir, None)
+        views = ViewSource(
+            intrinsics=intrinsics_of(scenario),
+            T_tool_cam=T_tool_cam_for_pipeline(scenario.calibration, handeye),
+            segmentation=scenario.segmentation,
+            reconstruction=scenario.reconstruction,
+            keep=set(keyframe_indices(scenario.trajectory.frames, scenario.trajectory.keyframes)),
+        )
+        estimation = Estimation(
+            setup,
+            model_name=scenario.target.model,
+            intrinsics=intrinsics_of(scenario),
+            views=views,
+            pool=pool,
+            names=estimators,
+            fusion=fusion,
+            progress=progress,
+            timings=timings,
+        )
+
+        def on_frame(frame) -> None:  # image estimates of this frame while the next one renders
+            views.feed(frame)
+            estimation.submit_view(frame.index, is_keyframe=frame.is_keyframe, kinds=("frames",))
+
+        with timings.measure("scan_s"):
+            scan_dir, scan, notes = _scan(scenario, out_dir, None, progress, on_frame=on_frame)
+        views.load = scan.load_frame
+        estimation.submit_scan(scan)  # the rest: keyframe estimates, beside the reconstruction
+        with timings.measure("reconstruction_s"):
+            result = _reconstruct(scenario, out_dir, scan, scan_dir, handeye, source, rlog)
         with timings.measure("estimation_s"):
-            results = estimate_all(
-                done.scan,
-                done.result,
-                EstimationSetup.of(scenario),
-                names=estimators,
-                fusion=fusion,
-                rlog=rlog,
-                progress=progress,
-                timings=timings,
-            )
-        payload = results_payload(scenario, done.scan, done.result, results)
+            results = estimation.finish(scan, result, rlog=rlog)
+        payload = results_payload(scenario, scan, result, results)
         payload["timings"] = dict(timings)
         write_json(out_dir / "results.json", payload)
-    return payload, done.notes
+    return payload, [f"hand-eye calibration: {source}", *notes, *result.notes]
 
 
 def reconstruction_in(
@@ -132,41 +160,43 @@ def reconstruction_in(
     handeye_path: Path | None = None,
     rlog: RerunLog | None,
     progress: bool,
-    timings: Timings | None = None,
 ) -> Reconstructed:
     """The calibration, the scan and the reconstruction of a run directory, each reused when its
-    fingerprint still matches; reconstruction.ply/.json written. Stage times go into ``timings``."""
-    timings = Timings() if timings is None else timings
-    with timings.measure("calibration_s"):
-        handeye, source = _handeye(scenario, out_dir, handeye_path)
-    notes = [f"hand-eye calibration: {source}"]
-    with timings.measure("scan_s"):
-        scan_dir, scan, scan_notes = _scan(scenario, out_dir, scan_dir, progress)
-    notes += scan_notes
-    with timings.measure("reconstruction_s"):
-        if scan.meta.get("fingerprint") != scenario.scan_fingerprint():
-            notes.append(f"the scan in {scan_dir} was made with other scan settings than {scenario.name}")
-        fingerprint = _reconstruction_fingerprint(scenario, scan.meta["fingerprint"], handeye)
-        result = reconstruct_scan(
-            scan,
-            handeye,
-            calibration=scenario.calibration,
-            segmentation=scenario.segmentation,
-            reconstruction=scenario.reconstruction,
-            table=scenario.table,
-            handeye_source=source,
-            rlog=rlog,
+    fingerprint still matches; reconstruction.ply/.json written."""
+    handeye, source = _handeye(scenario, out_dir, handeye_path)
+    scan_dir, scan, notes = _scan(scenario, out_dir, scan_dir, progress)
+    result = _reconstruct(scenario, out_dir, scan, scan_dir, handeye, source, rlog)
+    return Reconstructed(scan, result, [f"hand-eye calibration: {source}", *notes, *result.notes])
+
+
+def _reconstruct(
+    scenario: Scenario, out_dir: Path, scan, scan_dir: Path, handeye: dict, source: str, rlog: RerunLog | None
+) -> ReconstructionResult:
+    """The reconstruction of a scan with a calibration; reconstruction.ply/.json written."""
+    result = reconstruct_scan(
+        scan,
+        handeye,
+        calibration=scenario.calibration,
+        segmentation=scenario.segmentation,
+        reconstruction=scenario.reconstruction,
+        table=scenario.table,
+        handeye_source=source,
+        rlog=rlog,
+    )
+    if scan.meta.get("fingerprint") != scenario.scan_fingerprint():
+        result.notes.insert(
+            0, f"the scan in {scan_dir} was made with other scan settings than {scenario.name}"
         )
-        result.report = {
-            "fingerprint": fingerprint,
-            "scan_dir": os.path.relpath(scan_dir, out_dir),
-            "scenario": scenario.name,
-            "seed": scenario.seed,
-            **result.report,
-        }
-        _write_ply(out_dir / "reconstruction.ply", result)
-        write_json(out_dir / "reconstruction.json", result.report)
-    return Reconstructed(scan, result, notes + result.notes)
+    result.report = {
+        "fingerprint": _reconstruction_fingerprint(scenario, scan.meta["fingerprint"], handeye),
+        "scan_dir": os.path.relpath(scan_dir, out_dir),
+        "scenario": scenario.name,
+        "seed": scenario.seed,
+        **result.report,
+    }
+    _write_ply(out_dir / "reconstruction.ply", result)
+    write_json(out_dir / "reconstruction.json", result.report)
+    return result
 
 
 def _handeye(scenario: Scenario, out_dir: Path, handeye_path: Path | None) -> tuple[dict, str]:
@@ -181,7 +211,7 @@ def _handeye(scenario: Scenario, out_dir: Path, handeye_path: Path | None) -> tu
 
 
 def _scan(
-    scenario: Scenario, out_dir: Path, scan_dir: Path | None, progress: bool
+    scenario: Scenario, out_dir: Path, scan_dir: Path | None, progress: bool, *, on_frame=None
 ) -> tuple[Path, ScanRecord, list[str]]:
     """The scan to use: the given one, or OUT/scan (reused when it matches, else made)."""
     if scan_dir is not None:
@@ -191,7 +221,7 @@ def _scan(
     if existing is not None and existing.get("fingerprint") == scenario.scan_fingerprint():
         return scan_dir, load_scan(scan_dir), [f"reusing the scan in {scan_dir}"]
     notes = [f"the scan in {scan_dir} was made with other settings: scanned again"] if existing else []
-    return scan_dir, record_scan(scenario, scan_dir, progress=progress).scan, notes
+    return scan_dir, record_scan(scenario, scan_dir, progress=progress, on_frame=on_frame).scan, notes
 
 
 def _reconstruction_fingerprint(scenario: Scenario, scan_fp: str, handeye: dict) -> str:

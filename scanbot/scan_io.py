@@ -60,6 +60,24 @@ def frame_meta(frame: Frame, file_name: str, target_instance_id: int) -> dict:
     }
 
 
+def stored_frame(
+    meta: dict, rgb: np.ndarray, depth_units: np.ndarray, mask: np.ndarray, depth_scale_m: float
+) -> Frame:
+    """A frame as a scan holds it: its scan.json entry and its images (depth in PNG units)."""
+    return Frame(
+        index=meta["index"],
+        time_s=meta["time_s"],
+        rgb=rgb,
+        depth_m=depth_units.astype(np.float32) * np.float32(depth_scale_m),
+        mask=mask,
+        joints_rad=np.asarray(meta["joints_rad"]),
+        joints_true_rad=np.asarray(meta["joints_true_rad"]),
+        T_base_cam_gt=np.asarray(meta["T_base_cam_gt"]),
+        T_base_obj_gt=[np.asarray(T) for T in meta["T_base_obj_gt"]],
+        is_keyframe=meta["keyframe"],
+    )
+
+
 class ScanWriter:
     """Writes frames as they arrive (PNG encoding on worker threads) and publishes the scan on
     ``commit``; ``abort`` (or leaving the with-block by an exception) leaves nothing behind. It
@@ -90,7 +108,9 @@ class ScanWriter:
         if not cv2.imwrite(str(self.staging / rel), image, flags):
             raise OSError(f"could not write {self.staging / rel}")
 
-    def add(self, frame: Frame) -> None:
+    def add(self, frame: Frame) -> Frame:
+        """Queue the frame's images for writing; returns the frame as the scan will read it back
+        (depth quantized to the PNG's units)."""
         name = f"{frame.index:06d}.png"
         depth_units = np.rint(frame.depth_m / DEPTH_SCALE_M).clip(0, 65535).astype(np.uint16)
         self._jobs.append(self._pool.submit(self._write, f"rgb/{name}", frame.rgb[..., ::-1], PNG_FAST))
@@ -98,6 +118,7 @@ class ScanWriter:
         self._jobs.append(self._pool.submit(self._write, f"mask/{name}", frame.mask, PNG_MASK))
         self.frames.append(frame_meta(frame, name, self.header["target_instance_id"]))
         self._kept[frame.index] = (frame.rgb, depth_units, frame.mask)
+        return stored_frame(self.frames[-1], frame.rgb, depth_units, frame.mask, DEPTH_SCALE_M)
 
     def commit(self) -> ScanRecord:
         """Finish the writes, check the scan saw its object, and move it into place."""
@@ -171,18 +192,7 @@ class ScanRecord(ScanMeta):
             if bgr is None or depth is None or mask is None:
                 raise ScanError(f"frame {index} of {self.path} has missing or unreadable images")
             rgb = bgr[..., ::-1].copy()
-        return Frame(
-            index=f["index"],
-            time_s=f["time_s"],
-            rgb=rgb,
-            depth_m=depth.astype(np.float32) * np.float32(self.meta["depth_scale_m"]),
-            mask=mask,
-            joints_rad=np.asarray(f["joints_rad"]),
-            joints_true_rad=np.asarray(f["joints_true_rad"]),
-            T_base_cam_gt=np.asarray(f["T_base_cam_gt"]),
-            T_base_obj_gt=[np.asarray(T) for T in f["T_base_obj_gt"]],
-            is_keyframe=f["keyframe"],
-        )
+        return stored_frame(f, rgb, depth, mask, self.meta["depth_scale_m"])
 
 
 def load_scan(path: Path) -> ScanRecord:

@@ -59,7 +59,7 @@ def main() -> None:
     done = reconstruction_in(scenario, args.work, rlog=None, progress=False)
     scan = done.scan
     T_gt = scan.T_base_obj_gt
-    views = ViewSource(
+    views = ViewSource.of_scan(
         scan,
         T_tool_cam=done.result.T_tool_cam,
         segmentation=scenario.segmentation,

@@ -37,14 +37,20 @@ def karcher_mean(
     """
     R = np.asarray(rotations, dtype=float)
     w = _weights(len(R), weights)[:, None]
-    # batched logarithms; the weighted terms are summed in order, as the sum of eq. (7)-(8) reads
-    Ra = so3_exp(sum(w * so3_log_batch(R)))
+    # batched logarithms; the weighted terms summed in order (a running sum, as eq. (7)-(8) read)
+    Ra = so3_exp(_running_sum(w * so3_log_batch(R)))
     for _ in range(max_iterations):
-        r = sum(w * so3_log_batch(Ra.T @ R))
+        r = _running_sum(w * so3_log_batch(Ra.T @ R))
         Ra = Ra @ so3_exp(r)
         if np.linalg.norm(r) < tol_rad:
             break
     return Ra
+
+
+def _running_sum(terms: np.ndarray) -> np.ndarray:
+    """terms[0] + terms[1] + ... in that order (np.cumsum is sequential, unlike np.sum's
+    pairwise reduction), so that the mean does not depend on how it is vectorised."""
+    return np.cumsum(terms, axis=0)[-1]
 
 
 def chordal_mean(rotations: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:

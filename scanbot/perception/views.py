@@ -9,6 +9,7 @@ fuses for that frame.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -70,29 +71,46 @@ class View:
 class ViewSource:
     """Views of a scan's frames. Views of ``keep`` (the keyframes, which several estimators and
     strategies share) are built once and kept; others are built on demand and not held, so a
-    pass over 140 frames does not hold 140 images."""
+    pass over 140 frames does not hold 140 images. Frames come from ``load`` (a scan's
+    load_frame), or are fed while the scan is being captured (``feed``)."""
 
     def __init__(
         self,
-        scan,
         *,
+        intrinsics: Intrinsics,
         T_tool_cam: np.ndarray,
         segmentation: SegmentationSpec,
         reconstruction: ReconstructionSpec,
+        keep: set[int],
+        load: Callable[[int], Frame] | None = None,
         loaded: dict[int, Frame] | None = None,
-        keep: set[int] | None = None,
     ) -> None:
-        self.scan = scan
         self._args = {
-            "intrinsics": scan.intrinsics,
+            "intrinsics": intrinsics,
             "T_tool_cam": T_tool_cam,
             "segmentation": segmentation,
             "reconstruction": reconstruction,
         }
-        self._loaded = dict(loaded or {})
-        self._keep = set(keep or ())
+        self.load = load
+        self._fed = dict(loaded or {})
+        self._keep = set(keep)
         self._views: dict[int, View] = {}
-        self._lock = threading.Lock()  # estimators on other threads share the kept views
+        self._lock = threading.RLock()  # estimators on other threads share the kept views
+
+    @classmethod
+    def of_scan(cls, scan, *, loaded: dict[int, Frame] | None = None, **kwargs) -> ViewSource:
+        return cls(
+            intrinsics=scan.intrinsics,
+            keep=set(scan.keyframes),
+            load=scan.load_frame,
+            loaded=loaded,
+            **kwargs,
+        )
+
+    def feed(self, frame: Frame) -> None:
+        """A frame captured just now, before its scan exists as a whole."""
+        with self._lock:
+            self._fed[frame.index] = frame
 
     def view(self, index: int) -> View:
         if index in self._keep:
@@ -103,5 +121,10 @@ class ViewSource:
         return self._make(index)
 
     def _make(self, index: int) -> View:
-        frame = self._loaded.get(index) or self.scan.load_frame(index)
+        with self._lock:  # a fed frame that is not kept is used once, then released
+            frame = self._fed.get(index) if index in self._keep else self._fed.pop(index, None)
+        if frame is None:
+            if self.load is None:
+                raise KeyError(f"frame {index} was neither fed nor can be loaded")
+            frame = self.load(index)
         return View(frame, **self._args)

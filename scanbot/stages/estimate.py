@@ -52,6 +52,107 @@ class EstimationSetup:
         )
 
 
+class Estimation:
+    """One estimation: the estimators, built once; their per-view estimates, submitted as the
+    views become available (while the scan is still capturing, or all at once); then every
+    estimator's single, multi and fusion entries (``finish``).
+
+    The work is a set of independent tasks (each estimator on each of its views; each multi-view
+    estimate and each fusion) run on ``pool`` (``estimation.workers`` threads: numpy, cKDTree
+    and OpenCV release the GIL, so both cores work). Every task is a pure function of its
+    inputs, and the results are collected in a fixed order: the same as a sequential run, bit
+    for bit.
+    """
+
+    def __init__(
+        self,
+        setup: EstimationSetup,
+        *,
+        model_name: str,
+        intrinsics,
+        views: ViewSource,
+        pool,
+        names: list[str] | None = None,
+        fusion: list[str] | None = None,
+        progress: bool = False,
+        timings: Timings | None = None,
+    ) -> None:
+        self.setup = setup
+        self.names = list(setup.estimation.estimators if names is None else names)
+        self.fusion = list(setup.estimation.fusion if fusion is None else fusion)
+        self.info = get_model(model_name)
+        self.model = model_cloud(self.info, setup.estimation.model_spacing_m)
+        self.views = views
+        self.pool = pool
+        self.progress = progress
+        self.timings = Timings() if timings is None else timings
+        context = EstimatorContext(intrinsics, setup.standoff_m, progress)
+        with self.timings.measure("estimator_setup_s"):
+            self.estimators = {
+                n: get_estimator_class(n)(setup.estimators[n], model=self.model, context=context)
+                for n in self.names
+            }
+        self._jobs: dict[str, dict[int, Future]] = {n: {} for n in self.names}
+
+    def submit_view(
+        self, index: int, *, is_keyframe: bool, kinds: tuple[str, ...] = ("frames", "keyframes")
+    ) -> None:
+        """Estimate on view ``index`` with every estimator of the given kinds that looks at it."""
+        for name, estimator in self.estimators.items():
+            if estimator.views in kinds and (estimator.views == "frames" or is_keyframe):
+                if index not in self._jobs[name]:
+                    self._jobs[name][index] = self.pool.submit(self._view_task, estimator, index)
+
+    def submit_scan(self, scan, *, kinds: tuple[str, ...] = ("frames", "keyframes")) -> None:
+        """Every view of a whole scan; image estimators first (short tasks that release the GIL)."""
+        keyframes = set(scan.keyframes)
+        for kind in ("frames", "keyframes"):
+            if kind in kinds:
+                for i in range(len(scan.frames)):
+                    self.submit_view(i, is_keyframe=i in keyframes, kinds=(kind,))
+
+    def _view_task(self, estimator, index: int) -> tuple[Estimate, float, np.ndarray]:
+        view = self.views.view(index)
+        return estimator.estimate_view(view), view.time_s, view.T_base_cam
+
+    def finish(self, scan, rec: ReconstructionResult, *, rlog: RerunLog | None = None) -> dict:
+        """Wait for the per-view estimates, then every estimator's entries (results.json's
+        ``estimators``)."""
+        truth = Truth.of(scan, self.model, reference_frame(scan, self.setup.estimation))
+        with self.timings.measure("views_s"):
+            seen = {}
+            total = sum(len(j) for j in self._jobs.values())
+            with tqdm(total=total, desc="estimate", unit="view", disable=not self.progress) as bar:
+                for name, jobs in self._jobs.items():
+                    seen[name] = {i: jobs[i].result() for i in sorted(jobs)}
+                    bar.update(len(jobs))
+                    self.timings[f"{name}_view_s_sum"] = sum(e.time_s for e, _, _ in seen[name].values())
+        if rlog:
+            for name, estimates in seen.items():
+                for i, (est, _, _) in estimates.items():
+                    log_view_estimate(rlog, name, self.views.view(i), est)
+        with self.timings.measure("multi_and_fusion_s"):
+            pending = {
+                n: _submit_entries(
+                    self.estimators[n], seen[n], self.views, rec, self.setup, truth, self.fusion, self.pool
+                )
+                for n in self.names
+            }
+            results = {n: collect() for n, collect in pending.items()}
+        if rlog:
+            for name in self.names:
+                log_estimates(rlog, name, results[name], load_mesh(self.info))
+        return results
+
+
+def estimation_pool(setup: EstimationSetup):
+    """The executor of an estimation: ``estimation.workers`` threads, or inline for one."""
+    workers = setup.estimation.workers
+    return (
+        ThreadPoolExecutor(max_workers=workers, thread_name_prefix="estimate") if workers > 1 else _Inline()
+    )
+
+
 def estimate_all(
     scan,
     rec: ReconstructionResult,
@@ -64,55 +165,29 @@ def estimate_all(
     timings: Timings | None = None,
 ) -> dict:
     """Every estimator (``names``, default the scenario's) in single and multi view, and every
-    fusion strategy (``fusion``, default the scenario's) over its per-view estimates: the
-    ``estimators`` part of results.json (nothing is written). Stage times go into ``timings``.
-
-    The work is a set of independent tasks (each estimator on each of its views; then each
-    multi-view estimate and each fusion), run on ``estimation.workers`` threads: numpy, cKDTree
-    and OpenCV release the GIL, so both cores work. Every task is a pure function of its inputs,
-    and the results are collected in a fixed order: the same as a sequential run, bit for bit.
-    """
-    timings = Timings() if timings is None else timings
-    names = list(setup.estimation.estimators if names is None else names)
-    fusion = list(setup.estimation.fusion if fusion is None else fusion)
-    info = get_model(scan.target["model"])
-    model = model_cloud(info, setup.estimation.model_spacing_m)
-    truth = Truth.of(scan, model, reference_frame(scan, setup.estimation))
-    views = ViewSource(
+    fusion strategy (``fusion``, default the scenario's) over its per-view estimates, on a whole
+    scan and its reconstruction: the ``estimators`` part of results.json (nothing is written)."""
+    views = ViewSource.of_scan(
         scan,
         T_tool_cam=rec.T_tool_cam,
         segmentation=setup.segmentation,
         reconstruction=setup.reconstruction,
         loaded=rec.keyframes,
-        keep=set(scan.keyframes),
     )
-    context = EstimatorContext(scan.intrinsics, setup.standoff_m, progress)
-    with timings.measure("estimator_setup_s"):
-        estimators = {
-            n: get_estimator_class(n)(setup.estimators[n], model=model, context=context) for n in names
-        }
-    workers = setup.estimation.workers
-    with (
-        ThreadPoolExecutor(max_workers=workers, thread_name_prefix="estimate")
-        if workers > 1
-        else _Inline() as pool
-    ):
-        with timings.measure("views_s"):
-            per_view = _per_view(estimators, views, pool, progress, timings)
-        if rlog:
-            for name, estimates in per_view.items():
-                for i, (est, _, _) in estimates.items():
-                    log_view_estimate(rlog, name, views.view(i), est)
-        with timings.measure("multi_and_fusion_s"):
-            pending = {
-                n: _submit_entries(n, estimators[n], per_view[n], views, rec, setup, truth, fusion, pool)
-                for n in names
-            }
-            results = {n: collect() for n, collect in pending.items()}
-    if rlog:
-        for name in names:
-            log_estimates(rlog, name, results[name], load_mesh(info))
-    return results
+    with estimation_pool(setup) as pool:
+        estimation = Estimation(
+            setup,
+            model_name=scan.target["model"],
+            intrinsics=scan.intrinsics,
+            views=views,
+            pool=pool,
+            names=names,
+            fusion=fusion,
+            progress=progress,
+            timings=timings,
+        )
+        estimation.submit_scan(scan)
+        return estimation.finish(scan, rec, rlog=rlog)
 
 
 class _Inline:
@@ -130,41 +205,7 @@ class _Inline:
         return None
 
 
-def view_indices(estimator, scan) -> list[int]:
-    """The frames an estimator estimates on, in order."""
-    return list(scan.keyframes) if estimator.views == "keyframes" else list(range(len(scan.frames)))
-
-
-def _per_view(estimators: dict, views: ViewSource, pool, progress: bool, timings: Timings) -> dict:
-    """Every estimator's estimate on every one of its views, {name: {index: (Estimate, the
-    view's time, its believed T_base_cam)}}. Image estimators go first: their tasks are short
-    and release the GIL."""
-    order = sorted(estimators, key=lambda n: estimators[n].views != "frames")
-
-    def task(estimator, i: int) -> tuple[Estimate, float, np.ndarray]:
-        view = views.view(i)
-        return estimator.estimate_view(view), view.time_s, view.T_base_cam
-
-    jobs = {
-        name: [
-            (i, pool.submit(task, estimators[name], i)) for i in view_indices(estimators[name], views.scan)
-        ]
-        for name in order
-    }
-    total = sum(len(j) for j in jobs.values())
-    out = {}
-    with tqdm(total=total, desc="estimate", unit="view", disable=not progress) as bar:
-        for name in estimators:
-            out[name] = {}
-            for i, future in jobs[name]:
-                out[name][i] = future.result()
-                bar.update(1)
-            timings[f"{name}_view_s_sum"] = sum(e.time_s for e, _, _ in out[name].values())
-    return out
-
-
 def _submit_entries(
-    name: str,
     estimator,
     seen: dict[int, tuple[Estimate, float, np.ndarray]],
     views: ViewSource,
@@ -176,7 +217,7 @@ def _submit_entries(
 ):
     """Submit one estimator's single, multi and fusion entries; returns the function that
     collects them: {"single", "multi", "fusion": {strategy: entry}}. ``seen``: its per-view
-    estimates with each view's time and believed camera pose."""
+    estimates with each view's time and believed camera pose, in frame order."""
     per_view = {i: est for i, (est, _, _) in seen.items()}
     indices = list(per_view)
     top = setup.estimation.candidates_per_view

@@ -4,6 +4,7 @@ written as they arrive) or into memory (experiments)."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -13,7 +14,7 @@ from scanbot import __version__
 from scanbot.config import Scenario
 from scanbot.robot_description import JOINT_NAMES
 from scanbot.scan_io import DEPTH_SCALE_M, SCAN_FORMAT, MemoryScan, ScanRecord, ScanWriter
-from scanbot.sim.scan import Scanner
+from scanbot.sim.scan import Frame, Scanner
 from scanbot.viz.rerun_log import RerunLog
 from scanbot.viz.stage_log import log_scan_frame, log_scan_scene
 
@@ -52,10 +53,17 @@ class ScanSummary:
 
 
 def record_scan(
-    scenario: Scenario, out_dir: Path, *, rlog: RerunLog | None = None, progress: bool = True
+    scenario: Scenario,
+    out_dir: Path,
+    *,
+    rlog: RerunLog | None = None,
+    progress: bool = True,
+    on_frame: Callable[[Frame], None] | None = None,
 ) -> ScanSummary:
     """Simulate the scan and write it to ``out_dir`` (layout in scanbot/scan_io.py), replacing
-    what is there; the caller decides whether ``out_dir`` may be used."""
+    what is there; the caller decides whether ``out_dir`` may be used. ``on_frame`` receives
+    each frame as the scan will read it back, as soon as it is captured (so that work on it can
+    run while the next frames render)."""
     start = time.perf_counter()
     scanner = Scanner(scenario)
     world = scanner.world
@@ -67,7 +75,9 @@ def record_scan(
             scanner.frames(), total=len(scanner.times_s), desc="scan", unit="frame", disable=not progress
         )
         for frame in bar:
-            writer.add(frame)
+            stored = writer.add(frame)
+            if on_frame is not None:
+                on_frame(stored)
             seen += bool((frame.mask == world.target.instance_id).any())
             if rlog:
                 log_scan_frame(rlog, world, frame, world.T_tool_cam)

@@ -96,3 +96,29 @@ def test_single_view_is_one_of_the_per_view_estimates(scanned):
     same = estimate_all(scan, rec, EstimationSetup.of(again))
     assert same["pca"]["single"]["T_base_obj"] == results["pca"]["single"]["T_base_obj"]
     assert np.isfinite(results["pca"]["multi"]["rot_err_deg"])
+
+
+def test_two_workers_give_the_sequential_results_bit_for_bit(scanned):
+    from scripts.diff_results import differences
+
+    scenario, scan, rec = scanned
+    sequential = estimate_all(scan, rec, EstimationSetup.of(with_setting(scenario, "estimation.workers", 1)))
+    parallel = estimate_all(scan, rec, EstimationSetup.of(with_setting(scenario, "estimation.workers", 2)))
+    assert differences(sequential, parallel) == []
+
+
+def test_the_frames_a_scan_hands_out_while_capturing_are_those_it_reads_back(tmp_path):
+    from scanbot.scan_io import load_scan
+    from scanbot.stages.scan import record_scan
+
+    scenario = tiny_scenario()
+    fed = []
+    summary = record_scan(scenario, tmp_path / "scan", progress=False, on_frame=fed.append)
+    from_disk = load_scan(tmp_path / "scan")  # nothing kept: every image decoded from its PNG
+    assert not from_disk.kept and len(fed) == len(from_disk.frames)
+    for frame in fed:
+        for source in (from_disk, summary.scan):
+            again = source.load_frame(frame.index)
+            for field in ("rgb", "depth_m", "mask", "joints_rad", "T_base_cam_gt"):
+                a, b = getattr(frame, field), getattr(again, field)
+                assert a.dtype == b.dtype and np.array_equal(a, b), field
