@@ -17,6 +17,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported
 import argparse  # noqa: E402
 import platform  # noqa: E402
 import statistics  # noqa: E402
+import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -25,6 +26,10 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from scanbot.config import load_scenario  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from yardstick import yardstick_ms  # noqa: E402
+
 from scanbot.sim.camera import RGBDRenderer  # noqa: E402
 from scanbot.sim.noise import apply_depth_noise, apply_rgb_noise  # noqa: E402
 from scanbot.sim.robot import RobotSim  # noqa: E402
@@ -80,6 +85,7 @@ def main() -> None:
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
     scanner = Scanner(scenario)
+    yard = [yardstick_ms()]
     rt = render_times(scanner)
     n = scenario.trajectory.frames
     walls = []
@@ -89,6 +95,7 @@ def main() -> None:
             summary = record_scan(scenario, Path(tmp) / f"scan{i}", progress=False)
             walls.append(time.perf_counter() - t0)
         assert summary.frames == n
+    yard.append(yardstick_ms())
     # record_scan also builds the world and plans the trajectory once; measure that apart
     t0 = time.perf_counter()
     Scanner(scenario)
@@ -113,8 +120,13 @@ def main() -> None:
     )
     beyond = per_frame - render_ref
     print(
-        f"beyond MuJoCo's RGB + depth render: {beyond * 1e3:.1f} ms = {beyond / render_ref * 100:.1f} % of it "
-        "(target <= 30 %)"
+        f"beyond MuJoCo's RGB + depth render of this scene: {beyond * 1e3:.1f} ms = "
+        f"{beyond / render_ref * 100:.1f} % of it"
+    )
+    y = statistics.median(yard) / 1e3
+    print(
+        f"the yardstick (render_yardstick.py): {y * 1e3:.1f} ms/frame; the whole pipeline is "
+        f"{per_frame / y * 100:.0f} % of it (beyond it: {(per_frame - y) / y * 100:.0f} %, target <= 30 %)"
     )
 
 

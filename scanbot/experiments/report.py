@@ -15,6 +15,7 @@ from scanbot.io import write_bytes
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 CSV_COLUMNS = (
     "variant", "scenario", "sweep_value", "estimator", "mode", "trials", "estimates", "failed_trials",
@@ -125,18 +126,22 @@ def plot_histograms(rows: list[dict], out_dir: Path) -> list[Path]:
             if not sel:
                 continue
             fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
-            for ax, key, title in (
-                (axes[0], "_position_deviations", "position (m, eq. 1)"),
-                (axes[1], "_rotation_deviations", "rotation (eq. 3)"),
+            for ax, key, title, unit in (
+                (axes[0], "_position_deviations", "position, eq. 1", "deviation from the median (mm)"),
+                (axes[1], "_rotation_deviations", "rotation, eq. 3", "deviation from the median (deg)"),
             ):
-                values = {m: sel[m][key] for m in ("single", "multi") if m in sel}
-                everything = [x for v in values.values() for x in v]
+                scale = 1000.0 if key == "_position_deviations" else np.degrees(1.0)  # m -> mm, rad -> deg
+                values = {m: [x * scale for x in sel[m][key]] for m in ("single", "multi") if m in sel}
+                everything = [x for vals in values.values() for x in vals]
                 lo, hi = min(everything), max(everything)
                 edges = np.linspace(lo, hi if hi > lo else lo + 1e-6, 21)  # shared bins: comparable bars
                 for mode, color in (("single", "tab:orange"), ("multi", "tab:blue")):
                     if mode in values:
                         ax.hist(values[mode], bins=edges, alpha=0.6, color=color, label=mode)
-                ax.set_title(f"{e.upper()}: deviation from median, {title}", fontsize=9)
+                ax.set_title(f"{v}, {e.upper()}: {title}", fontsize=9)
+                ax.set_xlabel(unit, fontsize=8)
+                ax.set_ylabel("trials", fontsize=8)
+                ax.yaxis.set_major_locator(MaxNLocator(integer=True))
                 ax.legend(fontsize=8)
             paths.append(_save_figure(fig, out_dir / f"hist_{safe_label(v)}_{e}.png"))
     return paths
