@@ -34,11 +34,16 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     rerun = {"type": Path, "default": None, "metavar": "FILE.rrd", "help": "also write a Rerun recording"}
+    all_frames = {
+        "action": "store_true",
+        "help": "record depth and masks on every frame, not only on the keyframes (a larger file)",
+    }
 
     scan = sub.add_parser("scan", help="simulate the pre-scan and write its frames")
     _scenario_arguments(scan)
     scan.add_argument("--out", type=Path, required=True, help="output directory for the scan")
     scan.add_argument("--rerun", **rerun)
+    scan.add_argument("--rerun-all-frames", **all_frames)
     scan.add_argument("--quiet", action="store_true", help="no progress bar")
 
     cal = sub.add_parser("calibrate", help="hand-eye calibration from a simulated ChArUco board")
@@ -55,6 +60,7 @@ def _parser() -> argparse.ArgumentParser:
     rec.add_argument("--scan", type=Path, default=None, help="an existing scan directory (default: scan now)")
     rec.add_argument("--handeye", type=Path, default=None, help="a handeye.json (default: calibrate, cached)")
     rec.add_argument("--rerun", **rerun)
+    rec.add_argument("--rerun-all-frames", **all_frames)
     rec.add_argument("--quiet", action="store_true", help="no progress bar")
 
     run = sub.add_parser(
@@ -69,6 +75,7 @@ def _parser() -> argparse.ArgumentParser:
         "--fusion", default=None, help="comma-separated: ransac,mpape,particle,hmm,mhmm (default: all)"
     )
     run.add_argument("--rerun", **rerun)
+    run.add_argument("--rerun-all-frames", **all_frames)
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
     cmp = sub.add_parser(
@@ -127,7 +134,13 @@ def _cmd_scan(args: argparse.Namespace) -> int:
 
     _check_rrd(args.rerun)
     scenario = _scenario(args)
-    summary = commands.scan(scenario, args.out, rerun_path=args.rerun, progress=not args.quiet)
+    summary = commands.scan(
+        scenario,
+        args.out,
+        rerun_path=args.rerun,
+        progress=not args.quiet,
+        rerun_all_frames=args.rerun_all_frames,
+    )
     for warning in summary.warnings:
         print(f"warning: {warning}", file=sys.stderr)
     print(
@@ -171,6 +184,7 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         handeye_path=args.handeye,
         rerun_path=args.rerun,
         progress=not args.quiet,
+        rerun_all_frames=args.rerun_all_frames,
     )
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
@@ -197,7 +211,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     names, fusion = _names(args)
     scenario = _scenario(args)
     payload, notes = commands.run(
-        scenario, args.out, estimators=names, fusion=fusion, rerun_path=args.rerun, progress=not args.quiet
+        scenario,
+        args.out,
+        estimators=names,
+        fusion=fusion,
+        rerun_path=args.rerun,
+        progress=not args.quiet,
+        rerun_all_frames=args.rerun_all_frames,
     )
     for note in notes:
         print(f"note: {note}", file=sys.stderr)

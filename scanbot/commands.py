@@ -22,7 +22,9 @@ from scanbot.stages.estimate import Estimation, EstimationSetup, estimation_pool
 from scanbot.stages.reconstruct import ReconstructionResult, reconstruct_scan
 from scanbot.stages.scan import ScanSummary, record_scan
 from scanbot.timing import Timings
+from scanbot.viz.blueprint import run_blueprint, scan_blueprint
 from scanbot.viz.rerun_log import RerunLog, optional_recording
+from scanbot.viz.stage_log import log_recorded_scan
 
 RUN_ENTRIES = ("calibration", "scan", "reconstruction.json", "reconstruction.ply", "results.json")
 
@@ -38,15 +40,23 @@ def check_scenario_models(scenario: Scenario) -> None:
 
 
 def scan(
-    scenario: Scenario, out_dir: Path, *, rerun_path: Path | None = None, progress: bool = True
+    scenario: Scenario,
+    out_dir: Path,
+    *,
+    rerun_path: Path | None = None,
+    progress: bool = True,
+    rerun_all_frames: bool = False,
 ) -> ScanSummary:
     """``scanbot scan``: simulate the scan into ``out_dir`` (refused when it holds anything but
     the same scan)."""
     out_dir = Path(out_dir)
     claim_result_dir(out_dir, marker="scan.json", fingerprint=scenario.scan_fingerprint(), what="scan")
     check_scenario_models(scenario)
-    with optional_recording(rerun_path, "scan", scenario) as rlog:
-        return record_scan(scenario, out_dir, rlog=rlog, progress=progress)
+    with optional_recording(rerun_path, "scan", scenario, all_frames=rerun_all_frames) as rlog:
+        summary = record_scan(scenario, out_dir, rlog=rlog, progress=progress)
+        if rlog:
+            rlog.rec.send_blueprint(scan_blueprint(summary.scan.T_base_obj_gt[:3, 3]))
+        return summary
 
 
 def calibrate(
@@ -76,16 +86,19 @@ def reconstruct(
     handeye_path: Path | None = None,
     rerun_path: Path | None = None,
     progress: bool = True,
+    rerun_all_frames: bool = False,
 ) -> tuple[dict, list[str]]:
     """``scanbot reconstruct``: calibrate (cached), scan (unless given), reconstruct; writes
     reconstruction.ply/.json. Returns the report and the notes."""
     out_dir = Path(out_dir)
     claim_dir(out_dir, owned=RUN_ENTRIES, what="reconstruction")
     check_scenario_models(scenario)
-    with optional_recording(rerun_path, "reconstruct", scenario) as rlog:
+    with optional_recording(rerun_path, "reconstruct", scenario, all_frames=rerun_all_frames) as rlog:
         done = reconstruction_in(
             scenario, out_dir, scan_dir=scan_dir, handeye_path=handeye_path, rlog=rlog, progress=progress
         )
+        if rlog:
+            rlog.rec.send_blueprint(scan_blueprint(done.scan.T_base_obj_gt[:3, 3]))
     return done.result.report, done.notes
 
 
@@ -97,6 +110,7 @@ def run(
     fusion: list[str] | None = None,
     rerun_path: Path | None = None,
     progress: bool = True,
+    rerun_all_frames: bool = False,
 ) -> tuple[dict, list[str]]:
     """``scanbot run``, the main job: calibration (cached) -> scan -> reconstruction -> every
     estimator, single and multi view, and every fusion strategy; writes results.json. The same
@@ -112,12 +126,14 @@ def run(
         claim_dir(out_dir, owned=RUN_ENTRIES, what="run")
         check_scenario_models(scenario)
     setup = EstimationSetup.of(scenario)
-    with optional_recording(rerun_path, "run", scenario) as rlog, estimation_pool(setup) as pool:
+    recording = optional_recording(rerun_path, "run", scenario, all_frames=rerun_all_frames)
+    with recording as rlog, estimation_pool(setup) as pool:
         with timings.measure("calibration_s"):
             handeye, source = _handeye(scenario, out_dir, None)
+        T_tool_cam = T_tool_cam_for_pipeline(scenario.calibration, handeye)
         views = ViewSource(
             intrinsics=intrinsics_of(scenario),
-            T_tool_cam=T_tool_cam_for_pipeline(scenario.calibration, handeye),
+            T_tool_cam=T_tool_cam,
             segmentation=scenario.segmentation,
             reconstruction=scenario.reconstruction,
             keep=set(keyframe_indices(scenario.trajectory.frames, scenario.trajectory.keyframes)),
@@ -139,7 +155,9 @@ def run(
             estimation.submit_view(frame.index, is_keyframe=frame.is_keyframe, kinds=("frames",))
 
         with timings.measure("scan_s"):
-            scan_dir, scan, notes = _scan(scenario, out_dir, None, progress, on_frame=on_frame)
+            scan_dir, scan, notes = _scan(
+                scenario, out_dir, None, progress, on_frame=on_frame, rlog=rlog, shown_T_tool_cam=T_tool_cam
+            )
         views.load = scan.load_frame
         estimation.submit_scan(scan)  # the rest: keyframe estimates, beside the reconstruction
         with timings.measure("reconstruction_s"):
@@ -149,7 +167,16 @@ def run(
         payload = results_payload(scenario, scan, result, results)
         payload["timings"] = dict(timings)
         write_json(out_dir / "results.json", payload)
-    return payload, [f"hand-eye calibration: {source}", *notes, *result.notes]
+        notes = [f"hand-eye calibration: {source}", *notes, *result.notes]
+        if rlog:
+            for note in notes:
+                rlog.text(note, frame=0)
+            image = [n for n, e in estimation.estimators.items() if e.views == "frames"]
+            strategies = list(dict.fromkeys(s for e in results.values() for s in e.get("fusion", {})))
+            rlog.rec.send_blueprint(
+                run_blueprint(scan.T_base_obj_gt[:3, 3], list(results), image, strategies)
+            )
+    return payload, notes
 
 
 def reconstruction_in(
@@ -164,7 +191,10 @@ def reconstruction_in(
     """The calibration, the scan and the reconstruction of a run directory, each reused when its
     fingerprint still matches; reconstruction.ply/.json written."""
     handeye, source = _handeye(scenario, out_dir, handeye_path)
-    scan_dir, scan, notes = _scan(scenario, out_dir, scan_dir, progress)
+    T_tool_cam = T_tool_cam_for_pipeline(scenario.calibration, handeye)
+    scan_dir, scan, notes = _scan(
+        scenario, out_dir, scan_dir, progress, rlog=rlog, shown_T_tool_cam=T_tool_cam
+    )
     result = _reconstruct(scenario, out_dir, scan, scan_dir, handeye, source, rlog)
     return Reconstructed(scan, result, [f"hand-eye calibration: {source}", *notes, *result.notes])
 
@@ -179,7 +209,6 @@ def _reconstruct(
         calibration=scenario.calibration,
         segmentation=scenario.segmentation,
         reconstruction=scenario.reconstruction,
-        table=scenario.table,
         handeye_source=source,
         rlog=rlog,
     )
@@ -211,17 +240,38 @@ def _handeye(scenario: Scenario, out_dir: Path, handeye_path: Path | None) -> tu
 
 
 def _scan(
-    scenario: Scenario, out_dir: Path, scan_dir: Path | None, progress: bool, *, on_frame=None
+    scenario: Scenario,
+    out_dir: Path,
+    scan_dir: Path | None,
+    progress: bool,
+    *,
+    on_frame=None,
+    rlog: RerunLog | None = None,
+    shown_T_tool_cam=None,
 ) -> tuple[Path, ScanRecord, list[str]]:
-    """The scan to use: the given one, or OUT/scan (reused when it matches, else made)."""
-    if scan_dir is not None:
-        return Path(scan_dir), load_scan(scan_dir), []
-    scan_dir = out_dir / "scan"
-    existing = read_json(scan_dir / "scan.json")
-    if existing is not None and existing.get("fingerprint") == scenario.scan_fingerprint():
-        return scan_dir, load_scan(scan_dir), [f"reusing the scan in {scan_dir}"]
-    notes = [f"the scan in {scan_dir} was made with other settings: scanned again"] if existing else []
-    return scan_dir, record_scan(scenario, scan_dir, progress=progress, on_frame=on_frame).scan, notes
+    """The scan to use: the given one, or OUT/scan (reused when it matches, else made). The
+    recording gets the scan either way, its camera hung at ``shown_T_tool_cam``."""
+    notes: list[str] = []
+    if scan_dir is None:
+        scan_dir = out_dir / "scan"
+        existing = read_json(scan_dir / "scan.json")
+        if existing is None or existing.get("fingerprint") != scenario.scan_fingerprint():
+            if existing is not None:
+                notes.append(f"the scan in {scan_dir} was made with other settings: scanned again")
+            summary = record_scan(
+                scenario,
+                scan_dir,
+                progress=progress,
+                on_frame=on_frame,
+                rlog=rlog,
+                shown_T_tool_cam=shown_T_tool_cam,
+            )
+            return scan_dir, summary.scan, notes
+        notes.append(f"reusing the scan in {scan_dir}")
+    scan = load_scan(scan_dir)
+    if rlog:
+        log_recorded_scan(rlog, scan, scenario, shown_T_tool_cam)
+    return Path(scan_dir), scan, notes
 
 
 def _reconstruction_fingerprint(scenario: Scenario, scan_fp: str, handeye: dict) -> str:

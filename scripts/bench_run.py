@@ -75,7 +75,7 @@ def isolated_stage_times(run_dir: Path, scenario_path: Path) -> dict[str, float]
     for _ in range(3):  # the first pays for open3d's import and warm caches
         t0 = time.perf_counter()
         rec = reconstruct_scan(scan, handeye, calibration=sc.calibration, segmentation=sc.segmentation,
-                               reconstruction=sc.reconstruction, table=sc.table)  # fmt: skip
+                               reconstruction=sc.reconstruction)  # fmt: skip
         stage.append(time.perf_counter() - t0)
         fusion.append(rec.report["reconstruction_time_s"])
     out["reconstruction stage (load, fuse, report)"] = statistics.median(stage)

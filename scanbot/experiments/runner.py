@@ -48,7 +48,6 @@ def run_trial(task: dict) -> dict:
             calibration=scenario.calibration,
             segmentation=scenario.segmentation,
             reconstruction=scenario.reconstruction,
-            table=scenario.table,
             handeye_source="experiment",
         )
         results = estimate_all(

@@ -35,7 +35,8 @@ class FusionResult:
     confidence: float = 0.0
     no_estimate_reason: str | None = None
     inliers: list[int] = field(default_factory=list)  # indices into the flattened candidates
-    details: dict = field(default_factory=dict)
+    details: dict = field(default_factory=dict)  # written to results.json
+    trace: dict = field(default_factory=dict)  # for the recording only (e.g. the particles per step)
 
 
 def check_poses(poses: list[np.ndarray]) -> None:

@@ -77,6 +77,7 @@ class ParticleFusion(FusionStrategy):
         R, t = _perturb(R0[picks], t0[picks], rng, 5 * self.diffusion_m, 5 * self.diffusion_rad)
         converged_at = None
         belief = (R, t)
+        steps = []  # (frame index, particle positions after resampling), for the recording
         for step, view in enumerate(views[1:], start=2):
             R, t = _perturb(R, t, rng, self.diffusion_m, self.diffusion_rad)  # prediction
             sub = slice(None, None, max(1, self.k // 50))
@@ -97,6 +98,7 @@ class ParticleFusion(FusionStrategy):
             positions = (rng.random() + np.arange(self.k - self.k_a)) / (self.k - self.k_a)
             idx = np.minimum(np.searchsorted(np.cumsum(weights), positions), self.k - 1)
             resampled = (R[idx], t[idx])
+            steps.append((view.index, resampled[1]))
             if converged_at is None:  # the belief: the resampled particles, before the fresh draws
                 spread_m, spread_rad = self._spread(*resampled)
                 if spread_m <= self.converged_m and spread_rad <= self.converged_rad:
@@ -118,6 +120,7 @@ class ParticleFusion(FusionStrategy):
                 "spread_mm": spread_m * 1000,
                 "spread_deg": float(np.degrees(spread_rad)),
             },
+            trace={"particles": steps},
         )
 
     def _spread(self, R: np.ndarray, t: np.ndarray) -> tuple[float, float]:

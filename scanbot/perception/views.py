@@ -54,6 +54,15 @@ class View:
 
     @cached_property
     def cloud(self) -> ObjectCloud | None:
+        return self._segmented[1]
+
+    @property
+    def mask(self) -> np.ndarray | None:
+        """The colour segmentation of the object (after erosion), or None when empty."""
+        return self._segmented[0]
+
+    @cached_property
+    def _segmented(self) -> tuple[np.ndarray | None, ObjectCloud | None]:
         seen = segment_and_backproject(
             self.rgb,
             self.depth_m,
@@ -63,9 +72,9 @@ class View:
             segmentation=self._segmentation,
         )
         if seen is None:
-            return None
+            return None, None
         pcd = seen[3]
-        return ObjectCloud(np.asarray(pcd.points), np.asarray(pcd.normals), [self.index])
+        return seen[0], ObjectCloud(np.asarray(pcd.points), np.asarray(pcd.normals), [self.index])
 
 
 class ViewSource:

@@ -24,7 +24,7 @@ from scanbot.stages.reconstruct import ReconstructionResult
 from scanbot.stages.results import RESULTS_FORMAT, Truth, entry
 from scanbot.timing import Timings
 from scanbot.viz.rerun_log import RerunLog
-from scanbot.viz.stage_log import log_estimates, log_view_estimate
+from scanbot.viz.run_log import log_estimation
 
 
 @dataclass(frozen=True)
@@ -127,10 +127,6 @@ class Estimation:
                     seen[name] = {i: jobs[i].result() for i in sorted(jobs)}
                     bar.update(len(jobs))
                     self.timings[f"{name}_view_s_sum"] = sum(e.time_s for e, _, _ in seen[name].values())
-        if rlog:
-            for name, estimates in seen.items():
-                for i, (est, _, _) in estimates.items():
-                    log_view_estimate(rlog, name, self.views.view(i), est)
         with self.timings.measure("multi_and_fusion_s"):
             pending = {
                 n: _submit_entries(
@@ -138,10 +134,20 @@ class Estimation:
                 )
                 for n in self.names
             }
-            results = {n: collect() for n, collect in pending.items()}
+            collected = {n: collect() for n, collect in pending.items()}
+        results = {n: entries for n, (entries, _) in collected.items()}
         if rlog:
-            for name in self.names:
-                log_estimates(rlog, name, results[name], load_mesh(self.info))
+            with self.timings.measure("recording_s"):
+                log_estimation(
+                    rlog,
+                    seen=seen,
+                    results=results,
+                    fused={n: shown for n, (_, shown) in collected.items()},
+                    views=self.views,
+                    truth=truth,
+                    mesh=load_mesh(self.info),
+                    estimator_views={n: e.views for n, e in self.estimators.items()},
+                )
         return results
 
 
@@ -216,8 +222,9 @@ def _submit_entries(
     pool,
 ):
     """Submit one estimator's single, multi and fusion entries; returns the function that
-    collects them: {"single", "multi", "fusion": {strategy: entry}}. ``seen``: its per-view
-    estimates with each view's time and believed camera pose, in frame order."""
+    collects them, {"single", "multi", "fusion": {strategy: entry}}, with what the recording
+    shows of them (the per-view estimates handed to fusion, each strategy's result). ``seen``:
+    its per-view estimates with each view's time and believed camera pose, in frame order."""
     per_view = {i: est for i, (est, _, _) in seen.items()}
     indices = list(per_view)
     top = setup.estimation.candidates_per_view
@@ -248,10 +255,11 @@ def _submit_entries(
     )
     single_job = pool.submit(single_entry)
     multi_job = pool.submit(multi_entry) if estimator.multi_view == "reconstruction" else None
-    fusion_jobs = {s: pool.submit(fuse, s, view_estimates, setup, truth) for s in strategies}
+    fusion_jobs = {s: pool.submit(fuse_traced, s, view_estimates, setup, truth) for s in strategies}
 
-    def collect() -> dict:
-        fused = {s: job.result() for s, job in fusion_jobs.items()}
+    def collect() -> tuple[dict, dict]:
+        traced = {s: job.result() for s, job in fusion_jobs.items()}
+        fused = {s: e for s, (e, _) in traced.items()}
         if multi_job is not None:
             multi = multi_job.result()
         else:  # the strategy's entry, with what it took: every view's estimate and the fusion
@@ -262,13 +270,20 @@ def _submit_entries(
         out = {"single": {**single_job.result(), **extras}, "multi": {**multi, **extras}}
         if fusion:
             out["fusion"] = {s: fused[s] for s in fusion}
-        return out
+        return out, {"views": view_estimates, "fusion": {s: r for s, (_, r) in traced.items()}}
 
     return collect
 
 
 def fuse(strategy: str, views: list[ViewEstimates], setup: EstimationSetup, truth: Truth) -> dict:
     """One fusion strategy over the per-view estimates, as a results.json entry."""
+    return fuse_traced(strategy, views, setup, truth)[0]
+
+
+def fuse_traced(
+    strategy: str, views: list[ViewEstimates], setup: EstimationSetup, truth: Truth
+) -> tuple[dict, FusionResult]:
+    """``fuse``, and the strategy's own result (inliers, trace) for the recording."""
     t0 = time.perf_counter()
     result: FusionResult = STRATEGIES[strategy](setup.fusion[strategy]).fuse(
         views,
@@ -286,7 +301,7 @@ def fuse(strategy: str, views: list[ViewEstimates], setup: EstimationSetup, trut
     out = entry(est, truth, frames=[], points=0)
     out["views"] = len(views)
     out["views_with_estimates"] = sum(1 for v in views if v.candidates)
-    return out
+    return out, result
 
 
 def reference_frame(scan, estimation: EstimationSpec) -> int:

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scanbot.calibration import T_tool_cam_for_pipeline, pose_error
-from scanbot.config import CalibrationSpec, ReconstructionSpec, SegmentationSpec, TableSpec
+from scanbot.config import CalibrationSpec, ReconstructionSpec, SegmentationSpec
 from scanbot.evaluation.surface import (
     aligned_surface_distance_m,
     completeness,
@@ -22,7 +22,6 @@ from scanbot.perception.segment import mask_iou
 from scanbot.perception.views import ObjectCloud
 from scanbot.sim.scan import Frame
 from scanbot.viz.rerun_log import RerunLog
-from scanbot.viz.stage_log import log_reconstruction_scene
 
 RECONSTRUCTION_FORMAT = "scanbot-reconstruction/1"
 
@@ -51,18 +50,15 @@ def reconstruct_scan(
     calibration: CalibrationSpec,
     segmentation: SegmentationSpec,
     reconstruction: ReconstructionSpec,
-    table: TableSpec,
     handeye_source: str = "given",
     rlog: RerunLog | None = None,
 ) -> ReconstructionResult:
     """Reconstruct the keyframes of a scan (on disk or in memory) with the given calibration;
-    writes nothing. ``table`` is only drawn in the recording."""
+    writes nothing. The recording gets each keyframe's step."""
     T_tool_cam = T_tool_cam_for_pipeline(calibration, handeye)
     t0 = time.perf_counter()
     frames = {i: scan.load_frame(i) for i in scan.keyframes}
     load_s = time.perf_counter() - t0
-    if rlog:
-        log_reconstruction_scene(rlog, scan, table)
     t0 = time.perf_counter()
     rec = reconstruct(
         frames.values(),

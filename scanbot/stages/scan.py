@@ -8,6 +8,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from scanbot import __version__
@@ -16,7 +17,7 @@ from scanbot.robot_description import JOINT_NAMES
 from scanbot.scan_io import DEPTH_SCALE_M, SCAN_FORMAT, MemoryScan, ScanRecord, ScanWriter
 from scanbot.sim.scan import Frame, Scanner
 from scanbot.viz.rerun_log import RerunLog
-from scanbot.viz.stage_log import log_scan_frame, log_scan_scene
+from scanbot.viz.stage_log import log_scene
 
 
 def scan_header(scenario: Scenario, scanner: Scanner) -> dict:
@@ -59,18 +60,28 @@ def record_scan(
     rlog: RerunLog | None = None,
     progress: bool = True,
     on_frame: Callable[[Frame], None] | None = None,
+    shown_T_tool_cam: np.ndarray | None = None,
 ) -> ScanSummary:
     """Simulate the scan and write it to ``out_dir`` (layout in scanbot/scan_io.py), replacing
     what is there; the caller decides whether ``out_dir`` may be used. ``on_frame`` receives
     each frame as the scan will read it back, as soon as it is captured (so that work on it can
-    run while the next frames render)."""
+    run while the next frames render). In the recording, the camera hangs at ``shown_T_tool_cam``
+    (the calibrated hand-eye transform a run uses; default: the true one)."""
     start = time.perf_counter()
     scanner = Scanner(scenario)
     world = scanner.world
     seen = 0
-    with ScanWriter(Path(out_dir), header=scan_header(scenario, scanner)) as writer:
+    header = scan_header(scenario, scanner)
+    with ScanWriter(Path(out_dir), header=header) as writer:
         if rlog:
-            log_scan_scene(rlog, world, scenario)
+            log_scene(
+                rlog,
+                intrinsics=world.intrinsics,
+                T_tool_cam=world.T_tool_cam if shown_T_tool_cam is None else shown_T_tool_cam,
+                objects=header["objects"],
+                table_spec=scenario.table,
+                colors=[o.rgb for o in scenario.objects],
+            )
         bar = tqdm(
             scanner.frames(), total=len(scanner.times_s), desc="scan", unit="frame", disable=not progress
         )
@@ -80,7 +91,7 @@ def record_scan(
                 on_frame(stored)
             seen += bool((frame.mask == world.target.instance_id).any())
             if rlog:
-                log_scan_frame(rlog, world, frame, world.T_tool_cam)
+                rlog.log_scan_frame(stored, keyframe=stored.is_keyframe)
         record = writer.commit()
     n = len(scanner.times_s)
     warnings = [f"the target is out of view in {n - seen} of {n} frames"] if seen < n else []

@@ -1,12 +1,16 @@
-"""Rerun recording of a scan, in named transform frames.
+"""The Rerun recording: one self-contained file per command, on the ``frame`` timeline, in named
+transform frames.
 
 The robot comes from Rerun's URDF loader (meshes resolved through AMENT_PREFIX_PATH) and is
 animated by the encoder readings, so ``tool0`` is where the robot *believes* the flange is; the
-camera hangs off it at the hand-eye transform the pipeline uses. The simulator's ground-truth
-camera is drawn beside it. Frames used: ``base_link`` (= scanbot's base), the URDF links,
-``camera`` / ``camera_image`` (believed), ``camera_gt`` / ``camera_gt_image``, ``object_<i>``.
+camera hangs off it at the hand-eye transform the pipeline uses (``camera``, orange); the
+simulator's true camera is drawn beside it (``camera_gt``, green). Frames: ``base_link`` (=
+scanbot's base), the URDF links, ``camera`` / ``camera_image``, ``camera_gt`` /
+``camera_gt_image``, ``object_<i>``, one ``estimate_<name>_<mode>`` per final estimate.
 
-The recording is written to a temporary name and renamed when closed.
+Every temporal log sets its ``frame`` first (``at``), so that nothing carries another frame's
+stamp; whatever holds for the whole run is static. The file is written to a temporary name and
+renamed when closed; a unique recording id per run keeps two runs apart in the viewer.
 """
 
 from __future__ import annotations
@@ -20,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from scanbot import __version__
 from scanbot.geometry.camera import Intrinsics
-from scanbot.geometry.se3 import transform_points
 from scanbot.io import replace_path, temporary_path
 from scanbot.lazy import lazy_module
 from scanbot.robot_description import JOINT_NAMES, cmeel_prefix, urdf_text_for_rerun
@@ -30,9 +34,12 @@ rr = lazy_module("rerun")  # imported when a recording is opened
 
 BASE_FRAME = "base_link"
 DEPTH_UNITS_PER_M = 10000.0
+IMAGE = "world/camera/image"  # the believed camera's image plane: rgb, depth, masks, overlays
+BELIEVED_COLOR = (255, 170, 0)
+TRUE_COLOR = (0, 200, 90)
 
 
-def _transform(T_parent_child: np.ndarray, parent: str, child: str):
+def transform(T_parent_child: np.ndarray, parent: str, child: str):
     return rr.Transform3D(
         translation=T_parent_child[:3, 3],
         mat3x3=T_parent_child[:3, :3],
@@ -43,16 +50,24 @@ def _transform(T_parent_child: np.ndarray, parent: str, child: str):
 
 class RerunLog:
     """Writes one .rrd file; open it with ``optional_recording`` so that an exception leaves no
-    file behind."""
+    file behind. ``all_frames``: depth and masks on every frame, not only on the keyframes."""
 
-    def __init__(self, path: Path, *, recording_name: str = "scanbot") -> None:
+    def __init__(
+        self,
+        path: Path,
+        *,
+        recording_name: str = "scanbot",
+        properties: dict | None = None,
+        all_frames: bool = False,
+    ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = temporary_path(self.path)
-        # a fresh id per recording: two runs of one scenario open side by side, not merged
         self.rec = rr.RecordingStream("scanbot", recording_id=str(uuid.uuid4()))
         self.rec.send_recording_name(recording_name)
         self.rec.save(str(self._tmp))
+        self.rec.send_property("scanbot", rr.AnyValues(version=__version__, **(properties or {})))
+        self.all_frames = all_frames
         self._revolute = []
 
     def close(self, *, keep: bool = True) -> None:
@@ -62,6 +77,20 @@ class RerunLog:
             replace_path(self._tmp, self.path)
         else:
             self._tmp.unlink(missing_ok=True)
+
+    def at(self, frame: int) -> None:
+        """Stamp what follows with scan frame ``frame`` (and nothing else)."""
+        self.rec.reset_time()
+        self.rec.set_time("frame", sequence=int(frame))
+
+    def log(self, path: str, *archetypes, static: bool = False) -> None:
+        self.rec.log(path, *archetypes, static=static)
+
+    def text(self, message: str, *, level: str = "INFO", frame: int | None = None) -> None:
+        """A line of the run's log (TextLog): notes, warnings, no-estimate reasons, failures."""
+        if frame is not None:
+            self.at(frame)
+        self.rec.log("log", rr.TextLog(message, level=level), static=frame is None)
 
     # -- static scene -------------------------------------------------------------------------
 
@@ -81,36 +110,46 @@ class RerunLog:
         joints = {j.name: j for j in tree.joints()}
         self._revolute = [joints[name] for name in JOINT_NAMES]
 
-    def log_camera_model(self, intr: Intrinsics, T_tool_cam: np.ndarray) -> None:
-        """The believed camera (on tool0 at T_tool_cam) and the GT camera, as pinhole frustums."""
-        self.rec.log("world/camera", _transform(T_tool_cam, "tool0", "camera"), static=True)
-        for name, parent, color in (
-            ("camera", "camera", (255, 170, 0)),
-            ("camera_gt", "camera_gt", (0, 200, 90)),
-        ):
-            self.rec.log(
+    def log_camera_model(
+        self, intr: Intrinsics, T_tool_cam: np.ndarray, object_names: dict[int, str]
+    ) -> None:
+        """The believed camera (on tool0 at T_tool_cam) and the true one, as pinhole frustums, and
+        the annotation contexts of the masks: object names, a transparent background."""
+        self.log("world/camera", transform(T_tool_cam, "tool0", "camera"), static=True)
+        for name, color in (("camera", BELIEVED_COLOR), ("camera_gt", TRUE_COLOR)):
+            self.log(
                 f"world/{name}/image",
                 rr.Pinhole(
                     image_from_camera=intr.K,
                     resolution=[intr.width, intr.height],
                     camera_xyz=rr.ViewCoordinates.RDF,
-                    parent_frame=parent,
-                    child_frame=f"{parent}_image",
+                    parent_frame=name,
+                    child_frame=f"{name}_image",
                     image_plane_distance=0.08,
                     color=color,
                 ),
                 static=True,
             )
-        for sub in ("rgb", "depth", "mask"):
-            self.rec.log(f"world/camera/image/{sub}", rr.CoordinateFrame("camera_image"), static=True)
-        for sub in ("target", "context"):
-            self.rec.log(f"world/cloud/{sub}", rr.CoordinateFrame(BASE_FRAME), static=True)
+        background = rr.AnnotationInfo(id=0, label="background", color=(0, 0, 0, 0))
+        objects = [
+            rr.AnnotationInfo(id=i, label=n, color=(80, 160, 255, 150)) for i, n in object_names.items()
+        ]
+        self.log(
+            f"{IMAGE}/mask",
+            rr.CoordinateFrame("camera_image"),
+            rr.AnnotationContext([background, *objects]),
+            static=True,
+        )
+        segmented = rr.AnnotationInfo(id=1, label="segmented by colour", color=(255, 120, 0, 140))
+        self.log(f"{IMAGE}/segmentation", rr.CoordinateFrame("camera_image"), rr.AnnotationContext([background, segmented]), static=True)  # fmt: skip
+        for sub in ("rgb", "depth"):
+            self.log(f"{IMAGE}/{sub}", rr.CoordinateFrame("camera_image"), static=True)
 
     def log_object(self, index: int, name: str, mesh, T_base_obj: np.ndarray, rgb: tuple) -> None:
         """Ground-truth object mesh (vertices in metres, model frame) at T_base_obj."""
         path = f"world/objects/{index}_{name}"
-        self.rec.log(path, _transform(T_base_obj, BASE_FRAME, f"object_{index}"), static=True)
-        self.rec.log(
+        self.log(path, transform(T_base_obj, BASE_FRAME, f"object_{index}"), static=True)
+        self.log(
             f"{path}/mesh",
             rr.CoordinateFrame(f"object_{index}"),
             rr.Mesh3D(
@@ -123,7 +162,7 @@ class RerunLog:
         )
 
     def log_table(self, center_xy_m, size_xy_m, thickness_m: float) -> None:
-        self.rec.log(
+        self.log(
             "world/table",
             rr.CoordinateFrame(BASE_FRAME),
             rr.Boxes3D(
@@ -135,45 +174,30 @@ class RerunLog:
             static=True,
         )
 
-    # -- per frame ----------------------------------------------------------------------------
+    # -- the scan, per frame -------------------------------------------------------------------
 
-    def log_frame(
-        self,
-        *,
-        index: int,
-        time_s: float,
-        joints_rad: np.ndarray,
-        T_base_cam_gt: np.ndarray,
-        rgb: np.ndarray,
-        depth_m: np.ndarray,
-        mask: np.ndarray,
-        target_points_cam: np.ndarray,
-        context_points_cam: np.ndarray,
-        T_base_cam: np.ndarray,
-    ) -> None:
-        """One frame on the ``frame`` and ``scan_time`` timelines. The point clouds, shape (N, 3)
-        in the camera frame, are drawn in the base frame through the believed pose T_base_cam."""
-        self.rec.set_time("frame", sequence=index)
-        self.rec.set_time("scan_time", duration=time_s)
-        for joint, q in zip(self._revolute, joints_rad, strict=True):
-            self.rec.log("world/robot/joint_transforms", joint.compute_transform(float(q), clamp=False))
-        self.rec.log("world/camera_gt", _transform(T_base_cam_gt, BASE_FRAME, "camera_gt"))
-        # JPEG colour and 0.1 mm integer depth keep a 140-frame recording around 100 MB
-        self.rec.log("world/camera/image/rgb", rr.Image(rgb).compress(jpeg_quality=90))
-        depth_units = np.rint(depth_m * DEPTH_UNITS_PER_M).clip(0, 65535).astype(np.uint16)
-        self.rec.log("world/camera/image/depth", rr.DepthImage(depth_units, meter=DEPTH_UNITS_PER_M))
-        ids = mask.astype(np.uint8) if mask.max(initial=0) < 256 else mask
-        self.rec.log("world/camera/image/mask", rr.SegmentationImage(ids))
-        self.rec.log(
-            "world/cloud/target",
-            rr.Points3D(transform_points(T_base_cam, target_points_cam), radii=0.001, colors=(230, 120, 40)),
-        )
-        self.rec.log(
-            "world/cloud/context",
-            rr.Points3D(
-                transform_points(T_base_cam, context_points_cam), radii=0.002, colors=(150, 150, 160)
-            ),
-        )
+    def log_scan_frame(self, frame, *, keyframe: bool) -> None:
+        """One frame: the robot at its encoder readings, the true camera, the RGB image, and on
+        keyframes (every frame with ``all_frames``) the depth and the ground-truth mask."""
+        self.at(frame.index)
+        self.rec.set_time("scan_time", duration=frame.time_s)
+        for joint, q in zip(self._revolute, frame.joints_rad, strict=True):
+            self.log("world/robot/joint_transforms", joint.compute_transform(float(q), clamp=False))
+        self.log("world/camera_gt", transform(frame.T_base_cam_gt, BASE_FRAME, "camera_gt"))
+        self.log(f"{IMAGE}/rgb", rr.Image(frame.rgb).compress(jpeg_quality=90))
+        if keyframe or self.all_frames:
+            depth_units = np.rint(frame.depth_m * DEPTH_UNITS_PER_M).clip(0, 65535).astype(np.uint16)
+            self.log(f"{IMAGE}/depth", rr.DepthImage(depth_units, meter=DEPTH_UNITS_PER_M))
+            ids = frame.mask.astype(np.uint8) if frame.mask.max(initial=0) < 256 else frame.mask
+            self.log(f"{IMAGE}/mask", rr.SegmentationImage(ids, opacity=0.5))
+
+    def log_segmentation(self, index: int, mask: np.ndarray | None) -> None:
+        """The colour segmentation an estimator consumed for frame ``index`` (None: empty)."""
+        self.at(index)
+        if mask is None:
+            self.log(f"{IMAGE}/segmentation", rr.Clear(recursive=False))
+        else:
+            self.log(f"{IMAGE}/segmentation", rr.SegmentationImage(mask.astype(np.uint8), opacity=0.45))
 
     # -- calibration --------------------------------------------------------------------------
 
@@ -188,8 +212,8 @@ class RerunLog:
         h = board_spec.squares_xy[1] * board_spec.square_m
         m = BOARD_MARGIN_M
         corners = np.array([[-m, -m, 0], [w + m, -m, 0], [w + m, h + m, 0], [-m, h + m, 0]], dtype=float)
-        self.rec.log("world/board", _transform(T_base_board, BASE_FRAME, "board"), static=True)
-        self.rec.log(
+        self.log("world/board", transform(T_base_board, BASE_FRAME, "board"), static=True)
+        self.log(
             "world/board/plate",
             rr.CoordinateFrame("board"),
             rr.Mesh3D(
@@ -204,11 +228,12 @@ class RerunLog:
     def log_calibration_view(self, view, camera_spec, T_tool_cam_est: np.ndarray) -> None:
         """One board view: the image with its detected corners, and the camera where the
         estimated hand-eye transform puts it (frustum) beside the true one."""
+        self.rec.reset_time()
         self.rec.set_time("calibration_view", sequence=view.index)
-        self.rec.log(
-            "world/calibration/camera", _transform(view.T_base_tool @ T_tool_cam_est, BASE_FRAME, "calib_cam")
+        self.log(
+            "world/calibration/camera", transform(view.T_base_tool @ T_tool_cam_est, BASE_FRAME, "calib_cam")
         )
-        self.rec.log(
+        self.log(
             "world/calibration/camera/image",
             rr.Pinhole(
                 focal_length=camera_spec.fx,
@@ -220,13 +245,13 @@ class RerunLog:
                 image_plane_distance=0.08,
             ),
         )
-        self.rec.log(
+        self.log(
             "world/calibration/camera/image/rgb",
             rr.CoordinateFrame("calib_cam_image"),
             rr.Image(view.rgb).compress(jpeg_quality=90),
         )
         if view.corners_px is not None:
-            self.rec.log(
+            self.log(
                 "world/calibration/camera/image/corners",
                 rr.CoordinateFrame("calib_cam_image"),
                 rr.Points2D(
@@ -234,8 +259,8 @@ class RerunLog:
                 ),
             )
         else:
-            self.rec.log("world/calibration/camera/image/corners", rr.Clear(recursive=False))
-        self.rec.log(
+            self.log("world/calibration/camera/image/corners", rr.Clear(recursive=False))
+        self.log(
             "world/calibration/status",
             rr.TextLog(
                 view.skipped or f"{len(view.corner_ids)} corners, rms {view.reprojection_rms_px:.3f} px"
@@ -245,84 +270,38 @@ class RerunLog:
     # -- reconstruction -----------------------------------------------------------------------
 
     def log_reconstruction_step(self, step, model_points_base: np.ndarray) -> None:
-        """Raw (FK only) and ICP-refined clouds of one keyframe, and the reconstruction so far."""
-        self.rec.set_time("keyframe", sequence=step.index)
+        """Raw (FK only) and ICP-refined clouds of one keyframe, and the reconstruction so far,
+        at that keyframe's frame; the ICP residual as a scalar."""
+        self.at(step.index)
         for name, pts, color in (
             ("raw_fk", step.raw_points_base, (230, 60, 60)),
             ("refined", step.refined_points_base, (60, 200, 90)),
             ("model", model_points_base, (200, 200, 210)),
         ):
-            self.rec.log(
+            self.log(
                 f"world/reconstruction/{name}",
                 rr.CoordinateFrame(BASE_FRAME),
                 rr.Points3D(pts, radii=0.0008, colors=color),
             )
-
-    # -- estimates ----------------------------------------------------------------------------
-
-    ESTIMATE_COLORS = {
-        ("pca", "single"): (255, 150, 150),
-        ("pca", "multi"): (220, 40, 40),
-        ("ppf", "single"): (150, 180, 255),
-        ("ppf", "multi"): (40, 90, 230),
-        ("line2d", "single"): (255, 220, 120),
-        ("line2d", "multi"): (230, 170, 0),
-    }
-
-    def log_estimate(self, name: str, mode: str, mesh, T_base_obj: np.ndarray) -> None:
-        """The model drawn at an estimate, coloured by estimator and mode, labelled name/mode."""
-        frame = f"estimate_{name}_{mode}"
-        path = f"world/estimates/{name}/{mode}"
-        color = self.ESTIMATE_COLORS.get((name, mode), (200, 120, 255))
-        self.rec.log(path, _transform(T_base_obj, BASE_FRAME, frame), static=True)
-        self.rec.log(
-            f"{path}/mesh",
-            rr.CoordinateFrame(frame),
-            rr.Mesh3D(
-                vertex_positions=mesh.vertices,
-                triangle_indices=mesh.faces,
-                vertex_normals=mesh.vertex_normals,
-                albedo_factor=[c / 255 for c in color] + [0.6],
-            ),
-            static=True,
-        )
-        self.rec.log(
-            f"{path}/label",
-            rr.CoordinateFrame(frame),
-            rr.Points3D([[0.0, 0.0, 0.0]], labels=[f"{name}/{mode}"], colors=[color], radii=0.002),
-            static=True,
-        )
-
-    # -- LINE-2D ------------------------------------------------------------------------------
-
-    def log_view_boxes(
-        self, name: str, index: int, rgb: np.ndarray, boxes_xywh: list, labels: list[str]
-    ) -> None:
-        """A frame with the boxes an image estimator matched (best first, green), on ``frame``."""
-        self.rec.set_time("frame", sequence=index)
-        self.rec.log(f"{name}/image", rr.Image(rgb).compress(jpeg_quality=85))
-        if boxes_xywh:
-            self.rec.log(
-                f"{name}/image/matches",
-                rr.Boxes2D(
-                    array=boxes_xywh,
-                    array_format=rr.Box2DFormat.XYWH,
-                    labels=labels,
-                    colors=[(0, 230, 90)] + [(230, 200, 0)] * (len(boxes_xywh) - 1),
-                ),
-            )
-        else:
-            self.rec.log(f"{name}/image/matches", rr.Clear(recursive=False))
+        if step.icp_rmse_m is not None:
+            self.log("metrics/reconstruction/icp_rmse_mm", rr.Scalars(step.icp_rmse_m * 1000))
 
 
 @contextmanager
-def optional_recording(path: Path | None, command: str, scenario) -> Iterator[RerunLog | None]:
+def optional_recording(
+    path: Path | None, command: str, scenario, *, all_frames: bool = False
+) -> Iterator[RerunLog | None]:
     """A RerunLog for ``path`` (None: no recording, and no cost), named after the command and the
     scenario. The file appears only when the block completes; on an exception it is discarded."""
     if path is None:
         yield None
         return
-    rlog = RerunLog(path, recording_name=f"{command}-{scenario.name}-seed{scenario.seed}")
+    rlog = RerunLog(
+        path,
+        recording_name=f"{command}-{scenario.name}-seed{scenario.seed}",
+        properties={"command": command, "scenario": scenario.name, "seed": scenario.seed},
+        all_frames=all_frames,
+    )
     try:
         yield rlog
     except BaseException:

@@ -116,7 +116,8 @@ def test_rerun_recording_verifies(tiny_scan_dir):
         "/world/camera/image/rgb",
         "/world/camera/image/depth",
         "/world/camera/image/mask",
-        "/world/cloud/target",
+        "/world/camera_gt",
+        "/world/table",
     ):
         assert f" - {entity}" in listing.stdout
 

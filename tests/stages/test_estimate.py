@@ -50,7 +50,6 @@ def scanned():
         calibration=scenario.calibration,
         segmentation=scenario.segmentation,
         reconstruction=scenario.reconstruction,
-        table=scenario.table,
     )
     return scenario, scan, rec
 
