@@ -40,7 +40,9 @@ def main() -> int:
     ap.add_argument("rrd", type=Path)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--shot", action="append", required=True, help="NAME:FRAME[:TAB|TAB...]")
-    ap.add_argument("--wait", type=float, default=20.0, help="seconds to let the viewer load the file")
+    ap.add_argument(
+        "--wait", type=float, default=20.0, help="seconds per shot to let the viewer load and draw"
+    )
     ap.add_argument("--port", type=int, default=9878)
     args = ap.parse_args()
     if not Path(LAVAPIPE).exists():
@@ -55,14 +57,18 @@ def main() -> int:
     viewer = ViewerClient.spawn(headless=True, port=args.port, hide_welcome_screen=True)
     reports: list[str] = []
     try:
-        viewer.open(str(args.rrd.resolve()))
-        time.sleep(args.wait)
-        stored = viewer.get_blueprint().blueprint
-        for spec in args.shot:
+        for shot, spec in enumerate(args.shot):
             name, frame, *rest = spec.split(":", 2)
+            # the viewer streams a file's chunks to the views it shows; a tab brought forward
+            # later never gets its data, so each shot opens the file with its own layout
+            if shot:
+                viewer.close("all")
+            viewer.open(str(args.rrd.resolve()))
+            time.sleep(3)
+            stored = viewer.get_blueprint().blueprint
             viewer.set_blueprint(with_tabs(stored, rest[0].split("|") if rest else []), of="recording")
             viewer.set_time("frame", sequence=int(frame))
-            time.sleep(6)
+            time.sleep(args.wait)
             viewer.save_screenshot(str(args.out / f"{name}.png"))
             for view in viewer.get_state().views:
                 for report in view.reports:

@@ -13,14 +13,18 @@ rrb = lazy_module("rerun.blueprint")
 HIDDEN = ["- /world/robot/ur5/collision_geometries/**", f"- /{IMAGE}/depth"]
 
 
-def _scene_3d(centre_base: np.ndarray, *, name: str, contents: list[str]):
-    """A 3D view framed on the object: the eye 0.37 m off, above it and to the robot's side."""
-    eye = np.asarray(centre_base, float) + np.array([-0.22, -0.22, 0.2])
+def _scene_3d(
+    centre_base: np.ndarray, *, name: str, contents: list[str], lift_m: float = 0.0, zoom: float = 1.0
+):
+    """A 3D view framed on the object: the eye 0.37 m off (/ ``zoom``), above it and to the
+    robot's side, looking ``lift_m`` above the object (at the labels stacked over it)."""
+    target = np.asarray(centre_base, float) + np.array([0.0, 0.0, lift_m])
+    eye = target + np.array([-0.22, -0.22, 0.2]) / zoom
     return rrb.Spatial3DView(
         name=name,
         origin="/world",
         contents=contents,
-        eye_controls=rrb.EyeControls3D(position=eye, look_target=centre_base, eye_up=[0.0, 0.0, 1.0]),
+        eye_controls=rrb.EyeControls3D(position=eye, look_target=target, eye_up=[0.0, 0.0, 1.0]),
     )
 
 
@@ -69,9 +73,14 @@ def _plots(estimators: list[str], strategies: list[str]):
             ],
         ),
         rrb.TimeSeriesView(
-            name="fusion states",
+            name="HMM states (sector index)",
             origin="/metrics",
-            contents=each(*[f"{s}_state" for s in strategies], *[f"{s}_spread_mm" for s in strategies]),
+            contents=each(*[f"{s}_state" for s in strategies]),
+        ),
+        rrb.TimeSeriesView(
+            name="particle spread (mm)",
+            origin="/metrics",
+            contents=each(*[f"{s}_spread_mm" for s in strategies]),
         ),
     )
 
@@ -100,6 +109,8 @@ def run_blueprint(
                 f"+ /world/views/{name}/**",
                 f"+ /world/fusion/{name}/**",
             ],
+            lift_m=0.05,  # the seven labels (one per mode) stack ~0.14 m over the object
+            zoom=0.8,
         )
         for name in estimators
     ]

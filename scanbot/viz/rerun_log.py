@@ -69,6 +69,7 @@ class RerunLog:
         self.rec.send_property("scanbot", rr.AnyValues(version=__version__, **(properties or {})))
         self.all_frames = all_frames
         self._revolute = []
+        self._framed: set[str] = set()  # entities whose CoordinateFrame is logged (statically)
 
     def close(self, *, keep: bool = True) -> None:
         self.rec.flush()
@@ -84,6 +85,15 @@ class RerunLog:
         self.rec.set_time("frame", sequence=int(frame))
 
     def log(self, path: str, *archetypes, static: bool = False) -> None:
+        """Log at the current frame (or static). An entity's CoordinateFrame goes in statically,
+        once: logged at one frame only, the entity would have no transform path at the others."""
+        if not static:
+            frames = [a for a in archetypes if isinstance(a, rr.CoordinateFrame)]
+            if frames:
+                if path not in self._framed:
+                    self.rec.log(path, *frames, static=True)
+                    self._framed.add(path)
+                archetypes = tuple(a for a in archetypes if not isinstance(a, rr.CoordinateFrame))
         self.rec.log(path, *archetypes, static=static)
 
     def text(self, message: str, *, level: str = "INFO", frame: int | None = None) -> None:
@@ -131,19 +141,18 @@ class RerunLog:
                 static=True,
             )
         background = rr.AnnotationInfo(id=0, label="background", color=(0, 0, 0, 0))
-        objects = [
-            rr.AnnotationInfo(id=i, label=n, color=(80, 160, 255, 150)) for i, n in object_names.items()
-        ]
+        objects = [rr.AnnotationInfo(id=i, label=n, color=(40, 130, 255)) for i, n in object_names.items()]
         self.log(
             f"{IMAGE}/mask",
             rr.CoordinateFrame("camera_image"),
             rr.AnnotationContext([background, *objects]),
             static=True,
         )
-        segmented = rr.AnnotationInfo(id=1, label="segmented by colour", color=(255, 120, 0, 140))
+        segmented = rr.AnnotationInfo(id=1, label="segmented by colour", color=(255, 140, 0))
         self.log(f"{IMAGE}/segmentation", rr.CoordinateFrame("camera_image"), rr.AnnotationContext([background, segmented]), static=True)  # fmt: skip
-        for sub in ("rgb", "depth"):
-            self.log(f"{IMAGE}/{sub}", rr.CoordinateFrame("camera_image"), static=True)
+        # the masks lie on the RGB, the boxes (default order 10) and outlines (20) on both
+        self.log(f"{IMAGE}/rgb", rr.CoordinateFrame("camera_image"), rr.EncodedImage.from_fields(draw_order=-20.0), static=True)  # fmt: skip
+        self.log(f"{IMAGE}/depth", rr.CoordinateFrame("camera_image"), rr.DepthImage.from_fields(draw_order=-20.0), static=True)  # fmt: skip
 
     def log_object(self, index: int, name: str, mesh, T_base_obj: np.ndarray, rgb: tuple) -> None:
         """Ground-truth object mesh (vertices in metres, model frame) at T_base_obj."""
@@ -189,7 +198,7 @@ class RerunLog:
             depth_units = np.rint(frame.depth_m * DEPTH_UNITS_PER_M).clip(0, 65535).astype(np.uint16)
             self.log(f"{IMAGE}/depth", rr.DepthImage(depth_units, meter=DEPTH_UNITS_PER_M))
             ids = frame.mask.astype(np.uint8) if frame.mask.max(initial=0) < 256 else frame.mask
-            self.log(f"{IMAGE}/mask", rr.SegmentationImage(ids, opacity=0.5))
+            self.log(f"{IMAGE}/mask", rr.SegmentationImage(ids, opacity=0.5, draw_order=-10.0))
 
     def log_segmentation(self, index: int, mask: np.ndarray | None) -> None:
         """The colour segmentation an estimator consumed for frame ``index`` (None: empty)."""
@@ -197,7 +206,10 @@ class RerunLog:
         if mask is None:
             self.log(f"{IMAGE}/segmentation", rr.Clear(recursive=False))
         else:
-            self.log(f"{IMAGE}/segmentation", rr.SegmentationImage(mask.astype(np.uint8), opacity=0.45))
+            self.log(
+                f"{IMAGE}/segmentation",
+                rr.SegmentationImage(mask.astype(np.uint8), opacity=0.45, draw_order=-9.0),
+            )
 
     # -- calibration --------------------------------------------------------------------------
 

@@ -127,3 +127,20 @@ def test_scan_json_frames_carry_the_required_fields(tiny_scan_dir, field):
     meta = json.loads((tiny_scan_dir / "scan.json").read_text())
     assert all(field in f for f in meta["frames"])
     assert "intrinsics" in meta
+
+
+def test_rerun_all_frames_puts_depth_and_masks_on_every_frame(tmp_path, tiny):
+    import rerun.chunk as rc
+
+    from scanbot.commands import scan
+
+    rrd = tmp_path / "all.rrd"
+    scan(tiny, tmp_path / "scan", rerun_path=rrd, rerun_all_frames=True, progress=False)
+    stamped: dict[str, set[int]] = {}
+    for c in rc.RrdReader(rrd).stream():
+        if not c.is_static and c.entity_path.startswith("/world/camera/image/"):
+            stamped.setdefault(c.entity_path, set()).update(c.to_record_batch().column("frame").to_pylist())
+    frames = set(range(tiny.trajectory.frames))
+    assert len(frames) > len(keyframe_indices(tiny.trajectory.frames, tiny.trajectory.keyframes))
+    for sub in ("rgb", "depth", "mask"):
+        assert stamped[f"/world/camera/image/{sub}"] == frames, sub

@@ -128,6 +128,33 @@ def test_every_camera_and_estimate_reaches_the_world(recording):
     assert any(f.startswith("estimate_ppf_") for f in parent)
 
 
+def test_coordinate_frames_are_static_so_every_time_has_a_transform_path(recording):
+    # a CoordinateFrame logged only at one frame leaves the entity without a path at the others
+    _, _, chunks = recording
+    temporal = {c.entity_path for c in chunks if not c.is_static and "CoordinateFrame:frame" in c.to_record_batch().schema.names}  # fmt: skip
+    assert temporal == set()
+    static = {c.entity_path for c in chunks if c.is_static and "CoordinateFrame:frame" in c.to_record_batch().schema.names}  # fmt: skip
+    assert {
+        "/world/camera/image/rgb",
+        "/world/views/ppf/candidates",
+        "/world/fusion/ppf/particle/particles",
+    } <= static
+
+
+def test_masks_and_outlines_draw_over_the_rgb(recording):
+    _, _, chunks = recording
+
+    def order(entity: str, archetype: str) -> float:
+        values = [v for v in columns(chunks, entity)[f"{archetype}:draw_order"] if v]
+        assert values, f"{entity}: no draw order"
+        return values[0][0]
+
+    rgb = order("/world/camera/image/rgb", "EncodedImage")
+    assert rgb < order("/world/camera/image/mask", "SegmentationImage")
+    assert rgb < order("/world/camera/image/segmentation", "SegmentationImage")
+    assert order("/world/camera/image/mask", "SegmentationImage") < 10.0  # Boxes2D default (LineStrips2D: 20)
+
+
 def test_outlines_project_a_known_pose_onto_its_image(recording):
     # the truth's outline at frame 0 lies around the object's true projection
     _, out, chunks = recording
