@@ -68,7 +68,7 @@ def _plots(estimators: list[str], strategies: list[str]):
             name="scores, confidences",
             origin="/metrics",
             contents=[
-                *each("score", *[f"{s}_confidence" for s in strategies]),
+                *each("score", "icp_fitness", *[f"{s}_confidence" for s in strategies]),
                 "+ /metrics/reconstruction/**",
             ],
         ),

@@ -111,6 +111,8 @@ def _log_views(rlog: RerunLog, name: str, seen: dict, truth, edges: EdgeModel, K
         rlog.log(f"metrics/{name}/rot_err_deg", rr.Scalars(err.rot_err_deg))
         rlog.log(f"metrics/{name}/trans_err_mm", rr.Scalars(err.trans_err_mm))
         rlog.log(f"metrics/{name}/score", rr.Scalars(est.candidates[0][1]))
+        if "icp_fitness" in est.details:  # the point-cloud estimators' refinement
+            rlog.log(f"metrics/{name}/icp_fitness", rr.Scalars(float(est.details["icp_fitness"])))
 
 
 def _log_fusion(rlog: RerunLog, name: str, strategy: str, result, view_estimates) -> None:

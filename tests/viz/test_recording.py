@@ -71,6 +71,11 @@ def test_the_archetypes_a_user_needs_are_there(recording):
             or f"/world/estimates/{name}/ransac" not in entities
         )
         assert f"/metrics/{name}/rot_err_deg" in entities
+    assert {
+        "/metrics/ppf/icp_fitness",
+        "/metrics/pca/icp_fitness",
+        "/metrics/reconstruction/icp_rmse_mm",
+    } <= entities
     assert (
         "/world/fusion/ppf/particle/particles" in entities and "/world/fusion/line2d/ransac/votes" in entities
     )
