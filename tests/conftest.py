@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("CI", "1")  # Rerun sends no analytics
+# hermetic: nothing from the user's cache (a table built by other code would hide a bug) and
+# nothing left in it; tests that need a cache of their own set SCANBOT_CACHE_DIR themselves
+_CACHE = tempfile.mkdtemp(prefix="scanbot-test-cache-")
+os.environ["SCANBOT_CACHE_DIR"] = _CACHE
+atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)
 
 from pathlib import Path  # noqa: E402
 

@@ -48,7 +48,9 @@ class ParticleSpec:
     diffusion_m: float = param(0.001, positive)
     diffusion_deg: float = param(0.5, positive)
     observation_sigma_m: float = param(0.005, positive)
-    converged_m: float = param(0.002, positive)
+    # converged: the resampled particles' spread below both. With the defaults above the spread
+    # settles near 2.5 mm / 1.7 deg (1 mm of diffusion per frame against a 5 mm observation sigma)
+    converged_m: float = param(0.003, positive)
     converged_deg: float = param(2.0, positive)
 
     def check(self) -> None:

@@ -22,7 +22,7 @@ CALIBRATION_SECTIONS = ("seed", "table", "camera", "noise", "encoders", "robot")
 
 @dataclass(frozen=True)
 class Scenario:
-    name: str = "default"
+    name: str = param("default", nonempty)
     seed: int = param(0, at_least(0))
     objects: tuple[ObjectSpec, ...] = param((ObjectSpec(),), nonempty)  # the first is the target
     table: TableSpec = TableSpec()

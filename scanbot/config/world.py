@@ -10,6 +10,7 @@ from scanbot.config.schema import (
     at_least,
     length,
     non_negative,
+    nonempty,
     one_of,
     param,
     positive,
@@ -31,7 +32,7 @@ class ObjectSpec:
     """An object from models/ placed on the table. Its height is found so that it rests on the
     table top; ``position_xy_m`` is where its bounding-box centre sits, in the base frame."""
 
-    model: str = "pvc_tee"
+    model: str = param("pvc_tee", nonempty)
     position_xy_m: tuple[float, float] = (0.55, 0.0)
     rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rgb: tuple[float, float, float] = param((0.88, 0.88, 0.85), probability)

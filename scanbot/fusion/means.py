@@ -38,13 +38,33 @@ def karcher_mean(
     R = np.asarray(rotations, dtype=float)
     w = _weights(len(R), weights)[:, None]
     # batched logarithms; the weighted terms summed in order (a running sum, as eq. (7)-(8) read)
-    Ra = so3_exp(_running_sum(w * so3_log_batch(R)))
+    Ra = _karcher_iterations(so3_exp(_running_sum(w * so3_log_batch(R))), R, w, tol_rad, max_iterations)
+    # Eq. (7) starts at the weighted mean of the logarithms taken at the identity. For rotations
+    # near a half turn that start can be a critical point of eq. (6) that is no minimum (the
+    # antipode of the mean: the iteration of eq. (8)-(9) cannot leave it). The chordal mean
+    # (eq. 10-11) lies near the minimum for any cluster: where it costs clearly less, iterate
+    # from it instead. Where eq. (7) found the minimum its result stands, bit for bit.
+    chordal = chordal_mean(R, w[:, 0])
+    if _karcher_cost(Ra, R, w) > _karcher_cost(chordal, R, w) * (1 + 1e-9) + 1e-15:
+        Ra = _karcher_iterations(chordal, R, w, tol_rad, max_iterations)
+    return Ra
+
+
+def _karcher_iterations(
+    Ra: np.ndarray, R: np.ndarray, w: np.ndarray, tol_rad: float, max_iterations: int
+) -> np.ndarray:
+    """Eq. (8)-(9) from Ra until the step is below tol_rad."""
     for _ in range(max_iterations):
         r = _running_sum(w * so3_log_batch(Ra.T @ R))
         Ra = Ra @ so3_exp(r)
         if np.linalg.norm(r) < tol_rad:
             break
     return Ra
+
+
+def _karcher_cost(Ra: np.ndarray, R: np.ndarray, w: np.ndarray) -> float:
+    """The objective of eq. (6): sum w_i theta(R_a^T R_i)^2 (||log||_F^2 = 2 theta^2, halved)."""
+    return float((w[:, 0] * (so3_log_batch(Ra.T @ R) ** 2).sum(1)).sum())
 
 
 def _running_sum(terms: np.ndarray) -> np.ndarray:

@@ -25,6 +25,10 @@ from scanbot.fusion.means import chordal_mean, karcher_mean, weighted_translatio
 from scanbot.geometry.se3 import make_T, norms, so3_exp_batch, so3_log_batch
 from scanbot.geometry.symmetry import align_to_symmetric
 
+# validation gate: the chi-square 99.9 % quantile for 12 degrees of freedom (four points x three
+# coordinates); an observation beyond it from every particle does not update the weights
+GATE_M2 = 32.91
+
 
 def _perturb(
     R: np.ndarray, t: np.ndarray, rng: np.random.Generator, sigma_t: float, sigma_r: float
@@ -88,10 +92,11 @@ class ParticleFusion(FusionStrategy):
             ob = R_obs @ P_t + t_obs[:, :, None]  # (m, 3, 4)
             w = np.array([max(s, 1e-6) for _, s in obs])
             d2 = ((st[:, None] - ob[None]) ** 2).sum(axis=(2, 3))  # (k, m) summed over the four points
-            like = (w[None] * np.exp(-0.5 * d2 * w[None] / self.sigma**2)).sum(
-                1
-            )  # eq. (7), S_j = sigma^2/w_j I
-            if like.sum() <= 0:  # every particle far from every observation: restart from them
+            m2 = d2 * w[None] / self.sigma**2  # squared Mahalanobis distances, S_j = sigma^2/w_j I
+            like = (w[None] * np.exp(-0.5 * m2)).sum(1)  # eq. (7)
+            if m2.min() > GATE_M2 or like.sum() <= 0:
+                # no particle explains any of this view's observations: an outlier view. Weighing
+                # by eq. (7) anyway would hand the belief to the particles least far from it.
                 like = np.ones(self.k)
             weights = like / like.sum()
             # systematic resampling to k - k_a, plus k_a drawn from the observations

@@ -32,6 +32,20 @@ def test_feature_is_invariant_to_rigid_motion():
     assert np.mean(a == b) > 0.95  # a few pairs sit on a bin edge
 
 
+def test_features_of_a_pair_worked_by_hand():
+    # p1 = 0 with n1 = z; p2 = (30, 0, 40) mm with n2 = x: d = 50 mm, d/|d| = (0.6, 0, 0.8), so
+    # angle(n1, d) = acos 0.8 = 36.87 deg, angle(n2, d) = acos 0.6 = 53.13 deg, angle(n1, n2) = 90 deg.
+    # In 6-degree bins (30 over pi) and 8 mm steps: (6, 6, 8, 15), key ((6*30 + 6)*30 + 8)*30 + 15.
+    p1, n1 = np.array([[0.0, 0.0, 0.0]]), np.array([[0.0, 0.0, 1.0]])
+    p2, n2 = np.array([[0.03, 0.0, 0.04]]), np.array([[1.0, 0.0, 0.0]])
+    key, dist = pair_features(p1, n1, p2, n2, 0.008, 30)
+    assert dist[0] == pytest.approx(0.05) and key[0] == ((6 * 30 + 6) * 30 + 8) * 30 + 15
+    # the other way round: d/|d| = (-0.6, 0, -0.8), angle(n2, d) = 126.87 deg (bin 21),
+    # angle(n1, d) = 143.13 deg (bin 23)
+    key, _ = pair_features(p2, n2, p1, n1, 0.008, 30)
+    assert key[0] == ((6 * 30 + 21) * 30 + 23) * 30 + 15
+
+
 def test_alignment_rotations_send_normals_to_x():
     rng = np.random.default_rng(1)
     n = rng.normal(size=(100, 3))

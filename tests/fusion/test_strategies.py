@@ -56,24 +56,35 @@ def test_mpape_correct_estimate_in_two_views_beats_a_wrong_one_in_one():
     assert result.details["views_used"] == 2
 
 
-def test_particle_filter_converges_with_30_percent_outliers():
+def test_particle_filter_holds_with_30_percent_outliers_and_claims_no_false_convergence():
     rng = np.random.default_rng(2)
-    views = []
+    views, bad = [], []
     for i in range(20):
         if rng.random() < 0.3:
             T = make_T(
                 Rotation.random(random_state=rng).as_matrix(), TRUTH[:3, 3] + rng.uniform(-0.05, 0.05, 3)
             )
+            bad.append(i)
         else:
             T = noisy(TRUTH, rng)
         views.append(view(i, [(T, 0.8)]))
+    assert bad[:2] == [0, 1]  # the filter starts on two outliers
     result = strategy("particle").fuse(views, symmetries=EYE, diameter_m=0.13, seed=3)
     assert np.linalg.norm(result.T_base_obj[:3, 3] - TRUTH[:3, 3]) < 0.002
     assert rotation_distance(result.T_base_obj[:3, :3], TRUTH[:3, :3]) < np.radians(1.0)
+    # a belief collapsed onto the first outliers is no convergence: not before a third view
     assert (
-        result.details["converged_after_frames"] is not None
-        and result.details["converged_after_frames"] <= 20
+        result.details["converged_after_frames"] is not None and result.details["converged_after_frames"] > 2
     )
+
+
+def test_particle_filter_converges_in_a_few_clean_frames():
+    # paper 004: about five frames; the reported spread is the particles' own
+    rng = np.random.default_rng(4)
+    views = [view(i, [(noisy(TRUTH, rng, mm=0.5, deg=0.3), 0.8)]) for i in range(20)]
+    result = strategy("particle").fuse(views, symmetries=EYE, diameter_m=0.13, seed=3)
+    assert 2 <= result.details["converged_after_frames"] <= 6
+    assert result.details["spread_mm"] < FUSION_SPECS["particle"]().converged_m * 1000
 
 
 def test_viterbi_matches_brute_force_on_a_hand_made_chain():

@@ -30,8 +30,16 @@ def tilted_plane_depth(z0: float, tilt_rad: float) -> np.ndarray:
     return (n @ np.array([0, 0, z0]) / (rays @ n)).astype(np.float32)
 
 
-@pytest.mark.parametrize("z0", [0.6, 1.2])
-def test_axial_sigma_matches_nguyen_at_two_distances(z0):
+# Nguyen et al. 2012, eq. (4) at normal incidence, worked by hand from the published coefficients
+# (sigma_z = 1.2 mm + 1.9 mm/m^2 (z - 0.4 m)^2): 0.6 m -> 1.2 + 1.9 * 0.04; 1.0 m -> 1.2 + 1.9 * 0.36;
+# 1.2 m -> 1.2 + 1.9 * 0.64 (mm). Independent of the project's formula.
+NGUYEN_SIGMA_MM = {0.6: 1.276, 1.0: 1.884, 1.2: 2.416}
+
+
+@pytest.mark.parametrize("z0", sorted(NGUYEN_SIGMA_MM))
+def test_axial_sigma_matches_nguyens_published_values(z0):
+    # the simulator's noise, measured, against the published figure: 96 000 samples give the
+    # standard deviation to about 0.5 %, so 3 % separates the model from a wrong exponent
     spec = dataclasses.replace(OFF, axial=True)
     depth = np.full((INTR.height, INTR.width), z0, np.float32)
     rng = np.random.default_rng(0)
@@ -41,9 +49,10 @@ def test_axial_sigma_matches_nguyen_at_two_distances(z0):
             for _ in range(5)
         ]
     )
-    expected = float(nguyen_axial_sigma_m(z0))
-    assert abs(residuals.std() / expected - 1) < 0.2
-    assert abs(residuals.mean()) < 0.05 * expected
+    expected = NGUYEN_SIGMA_MM[z0] / 1000
+    assert abs(residuals.std() / expected - 1) < 0.03
+    assert abs(residuals.mean()) < 0.02 * expected
+    assert float(nguyen_axial_sigma_m(z0)) == pytest.approx(expected, rel=1e-5)
 
 
 def test_axial_sigma_grows_with_incidence_angle():

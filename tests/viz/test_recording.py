@@ -20,7 +20,7 @@ def recording(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rec")
     import os
 
-    os.environ.setdefault("SCANBOT_CACHE_DIR", str(tmp / "cache"))
+    os.environ["SCANBOT_CACHE_DIR"] = str(tmp / "cache")
     out, rrd = tmp / "run", tmp / "run.rrd"
     assert (
         main(["run", str(write_scenario(tmp, SMALL_RUN)), "--out", str(out), "--rerun", str(rrd), "--quiet"])

@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Mutation testing of the core (geometry, estimators, fusion, evaluation, sim noise, config) with
+# mutmut: each mutant is a small change to one expression; the tests must fail on it ("killed").
+# Too slow for CI (hours on 2 cores): run it by hand. The modules and the test selection are in
+# pyproject.toml ([tool.mutmut]); the score and the accepted survivors are in docs/testing.md.
+#
+#   scripts/mutation.sh                      # the whole core (resumes an interrupted run)
+#   scripts/mutation.sh 'scanbot.fusion.*'   # re-check these mutants only (mutmut name globs)
+#   FRESH=1 scripts/mutation.sh              # start over
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VENV=${VENV:-.venv}
+PY=$VENV/bin/python
+$PY -c "import mutmut" 2>/dev/null || $PY -m pip install -q 'mutmut>=3.3'
+export CI=1 MUJOCO_GL=egl
+if [ "${FRESH:-0}" = 1 ]; then rm -rf mutants; fi
+nice -n 19 "$VENV/bin/mutmut" run --max-children "${JOBS:-2}" "$@" || true
+"$VENV/bin/mutmut" results --all true > mutants/results.txt
+$PY scripts/mutation_report.py mutants/results.txt

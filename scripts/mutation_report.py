@@ -1,0 +1,88 @@
+"""The mutation score from `mutmut results --all true`, per module and in all, with the surviving
+mutants. Survivors listed in docs/mutation_equivalents.txt (``mutant_name: why``) are equivalent
+mutants (no test can tell them from the original) and leave the score's denominator.
+
+    python scripts/mutation_report.py mutants/results.txt [--diffs]
+
+Killed and timed-out mutants count as killed; "no tests" (no test reaches the code) as survived.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import subprocess
+import sys
+from collections import Counter, defaultdict
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+EQUIVALENTS = REPO / "docs" / "mutation_equivalents.txt"
+KILLED = {"killed", "timeout", "caught by type check"}
+
+
+def equivalents() -> dict[str, str]:
+    out = {}
+    if EQUIVALENTS.exists():
+        for line in EQUIVALENTS.read_text().splitlines():
+            if line.strip() and not line.startswith("#"):
+                name, _, why = line.partition(":")
+                out[name.strip()] = why.strip()
+    return out
+
+
+def module_of(mutant: str) -> str:
+    """scanbot.fusion.means.x_karcher_mean__mutmut_3 -> scanbot.fusion.means"""
+    return re.split(r"\.x[ǁ_]", mutant, maxsplit=1)[0]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("results", type=Path)
+    ap.add_argument("--diffs", action="store_true", help="show each survivor's diff (mutmut show)")
+    args = ap.parse_args()
+    status = {}
+    for line in args.results.read_text().splitlines():
+        name, sep, state = line.strip().rpartition(": ")
+        if sep:
+            status[name] = state
+    accepted = equivalents()
+    per_module: dict[str, Counter] = defaultdict(Counter)
+    survivors = []
+    for name, state in sorted(status.items()):
+        mod = module_of(name)
+        if state == "skipped":
+            continue
+        if state in KILLED:
+            per_module[mod]["killed"] += 1
+        elif name in accepted:
+            per_module[mod]["equivalent"] += 1
+        else:
+            per_module[mod]["survived"] += 1
+            survivors.append((name, state))
+    print(f"{'module':40s} {'killed':>7s} {'survived':>9s} {'equivalent':>11s} {'score':>7s}")
+    total = Counter()
+    for mod, c in sorted(per_module.items()):
+        total.update(c)
+        tested = c["killed"] + c["survived"]
+        print(
+            f"{mod:40s} {c['killed']:7d} {c['survived']:9d} {c['equivalent']:11d} {100 * c['killed'] / max(tested, 1):6.1f}%"
+        )
+    tested = total["killed"] + total["survived"]
+    print(
+        f"{'all':40s} {total['killed']:7d} {total['survived']:9d} {total['equivalent']:11d} {100 * total['killed'] / max(tested, 1):6.1f}%"
+    )
+    if survivors:
+        print(f"\n{len(survivors)} surviving mutants (not accepted as equivalent):")
+        for name, state in survivors:
+            print(f"  {name} ({state})")
+            if args.diffs:
+                diff = subprocess.run(
+                    [sys.executable, "-m", "mutmut", "show", name], capture_output=True, text=True
+                )
+                print("\n".join("      " + line for line in diff.stdout.splitlines()[1:]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

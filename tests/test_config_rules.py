@@ -1,0 +1,181 @@
+"""Every key of a scenario, against values that make no physical sense, written here by hand from
+what each key means (not read from the schema): a rule dropped from a spec is caught here, and a
+key added without a line here fails the coverage test. Each refusal must name its dotted key."""
+
+from __future__ import annotations
+
+import pytest
+
+from scanbot.config import Scenario, leaf_keys, with_setting
+from scanbot.errors import ConfigError
+
+BOOL = "yes"  # a string where true/false is expected
+
+# key: values that must be refused. Several values where one key has several rules.
+INVALID: dict[str, list] = {
+    "name": [""],
+    "seed": [-1, 1.5],
+    "objects.0.model": ["", 3],
+    "objects.0.position_xy_m": [[0.5], [0.5, 0.0, 0.0]],
+    "objects.0.rpy_deg": [[0.0, 0.0]],
+    "objects.0.rgb": [[1.2, 0.0, 0.0], [-0.1, 0.0, 0.0], [0.5, 0.5]],
+    "table.size_xy_m": [[0.0, 1.2], [-1.0, 1.2], [1.0]],
+    "table.center_xy_m": [[0.3]],
+    "table.rgb": [[0.2, 0.2, 1.5]],
+    "camera.width": [0, -640, 640.5],
+    "camera.height": [0],
+    "camera.fx": [0.0, -570.0],
+    "camera.fy": [0.0],
+    "camera.cx": [-1.0, 700.0],
+    "camera.cy": [-1.0, 500.0],
+    "camera.min_range_m": [-0.1],
+    "camera.max_range_m": [0.0, 0.3],  # 0.3 < min_range_m
+    "camera.rate_hz": [0.0, -30.0],
+    "camera.T_tool_cam.translation_m": [[0.0, 0.0]],
+    "camera.T_tool_cam.rpy_deg": [[0.0, 0.0, 0.0, 0.0]],
+    "noise.depth.axial": [BOOL, 1],
+    "noise.depth.axial_scale": [-1.0],
+    "noise.depth.lateral": [BOOL],
+    "noise.depth.quantization": [BOOL],
+    "noise.depth.baseline_m": [0.0, -0.075],
+    "noise.depth.subpixel": [0.0, -0.125],
+    "noise.depth.edge_dropout": [BOOL],
+    "noise.depth.edge_jump_m": [-0.02],
+    "noise.depth.grazing_dropout": [BOOL],
+    "noise.depth.grazing_angle_deg": [95.0, -5.0],
+    "noise.depth.random_dropout": [1.5, -0.1],
+    "noise.rgb.enabled": [BOOL],
+    "noise.rgb.sigma": [-2.0],
+    "encoders.noise": [BOOL],
+    "encoders.noise_std_rad": [-2e-5],
+    "encoders.quantization": [BOOL],
+    "encoders.resolution_rad": [-1e-5],  # 0: no quantization
+    "encoders.latency": [BOOL],
+    "encoders.latency_s": [-0.008],
+    "encoders.vibration": [BOOL],
+    "encoders.vibration_amplitude_m": [-0.0002],
+    "encoders.vibration_amplitude_deg": [-0.03],
+    "encoders.vibration_frequencies_hz": [[0.0, 11.0], [-7.0]],
+    "trajectory.type": ["spiral"],
+    "trajectory.standoff_m": [0.0, -0.45],
+    "trajectory.elevation_deg": [95.0, -95.0],
+    "trajectory.azimuth_start_deg": ["left"],
+    "trajectory.azimuth_end_deg": ["right"],
+    "trajectory.waypoints": [1, 0],
+    "trajectory.duration_s": [0.0, -4.7],
+    "trajectory.settle_s": [-0.3],
+    "trajectory.frames": [0, 1e6],  # 1e6 frames: more than the camera can capture in duration_s
+    "trajectory.keyframes": [0, 141],  # more than frames
+    "robot.kp": [[0.0, 4000.0, 3000.0, 800.0, 800.0, 800.0], [4000.0, 4000.0]],
+    "robot.damping_ratio": [-1.0],
+    "robot.timestep_s": [0.0],
+    "robot.ik_seed_rad": [[0.0, -1.9, 1.9]],
+    "calibration.board.squares_xy": [[1, 5], [7]],
+    "calibration.board.square_m": [0.0],
+    "calibration.board.marker_m": [0.0, 0.05],  # 0.05 does not fit in a 0.04 m square
+    "calibration.board.dictionary": ["DICT_NONE"],
+    "calibration.board.center_xy_m": [[0.5]],
+    "calibration.board.yaw_deg": ["north"],
+    "calibration.poses": [2, 0],
+    "calibration.method": ["magic"],
+    "calibration.distance_range_m": [[0.55, 0.38], [0.0, 0.5], [0.4]],
+    "calibration.max_tilt_deg": [-5.0, 95.0],
+    "calibration.max_roll_deg": [-5.0, 200.0],
+    "calibration.settle_s": [-0.4],
+    "calibration.min_corners": [0, 3],  # a board pose needs at least 4 corners
+    "calibration.use_truth": [BOOL],
+    "calibration.inject_error.translation_m": [[0.0, 0.0]],
+    "calibration.inject_error.rpy_deg": [[0.0]],
+    "segmentation.hsv_low": [[0, 0], [0, 0, 300]],
+    "segmentation.hsv_high": [[180, 255], [400, 255, 255]],
+    "segmentation.min_pixels": [0, -50],
+    "reconstruction.refine": [BOOL],
+    "reconstruction.bilateral_diameter_px": [-1],
+    "reconstruction.bilateral_sigma_depth_m": [0.0, -0.006],
+    "reconstruction.bilateral_sigma_space_px": [0.0],
+    "reconstruction.mask_erosion_px": [-1],
+    "reconstruction.icp_inlier_ratio": [0.0, 1.5],
+    "reconstruction.icp_min_improvement": [-0.1, 1.0],
+    "reconstruction.anchor": ["median_of_means"],
+    "reconstruction.icp_max_iterations": [0],
+    "reconstruction.voxel_m": [0.0, -0.0015],
+    "reconstruction.sor_neighbors": [0],
+    "reconstruction.sor_std_ratio": [0.0],
+    "reconstruction.normal_radius_m": [0.0],
+    "estimation.estimators": [[], ["sift"]],
+    "estimation.fusion": [["voting"]],
+    "estimation.single_frame": [-1],
+    "estimation.candidates_per_view": [0],
+    "estimation.model_spacing_m": [0.0],
+    "estimation.workers": [0, 1000],
+    "fusion.ransac.translation_threshold_m": [0.0, -0.01],
+    "fusion.ransac.rotation_threshold_deg": [0.0, 181.0],
+    "fusion.ransac.min_inliers": [0],
+    "fusion.mpape.views": [0],
+    "fusion.mpape.top_k": [0],
+    "fusion.mpape.sigma_translation_m": [0.0],
+    "fusion.mpape.sigma_rotation_deg": [0.0],
+    "fusion.particle.particles": [0],
+    "fusion.particle.from_observations": [-1, 300],  # not below particles
+    "fusion.particle.diffusion_m": [-0.001],
+    "fusion.particle.diffusion_deg": [-0.5],
+    "fusion.particle.observation_sigma_m": [0.0],
+    "fusion.particle.converged_m": [0.0],
+    "fusion.particle.converged_deg": [0.0],
+    "fusion.hmm.azimuth_bins": [0],
+    "fusion.hmm.elevation_bins": [0],
+    "fusion.mhmm.azimuth_bins": [0],
+    "fusion.mhmm.elevation_bins": [0],
+}
+# the ICP refinement's keys, the same for each estimator
+for _name in ("pca", "ppf", "line2d"):
+    INVALID.update(
+        {
+            f"estimators.{_name}.icp.enabled": [BOOL],
+            f"estimators.{_name}.icp.coarse_fractions": [[0.0], [-0.1], []],  # of the diameter
+            f"estimators.{_name}.icp.fine_fraction": [0.0, -0.02],
+            f"estimators.{_name}.icp.quick_points": [0, 5],  # a pose needs 6 correspondences
+            f"estimators.{_name}.icp.quick_iterations": [0],
+            f"estimators.{_name}.icp.fine_points": [0, 5],
+            f"estimators.{_name}.icp.fine_iterations": [0],
+            f"estimators.{_name}.icp.inlier_ratio": [0.0, 1.5],
+            f"estimators.{_name}.icp.max_normal_angle_deg": [0.0, 200.0],
+        }
+    )
+INVALID.update(
+    {
+        "estimators.pca.sign_tolerance": [-0.02],
+        "estimators.pca.flips": ["some"],
+        "estimators.ppf.sampling_fraction": [0.0, 1.5],
+        "estimators.ppf.angle_bins": [0, 2.5],
+        "estimators.ppf.alpha_bins": [0],
+        "estimators.ppf.reference_stride": [0],
+        "estimators.ppf.max_entries_per_key": [0],
+        "estimators.ppf.cluster_translation_fraction": [0.0],
+        "estimators.ppf.cluster_rotation_deg": [0.0, 200.0],
+        "estimators.ppf.refine_clusters": [0],
+        "estimators.line2d.subdivisions": [-1, 9],
+        "estimators.line2d.min_elevation_deg": [95.0, -95.0],
+        "estimators.line2d.inplane_step_deg": [0.0, 400.0],
+        "estimators.line2d.distances_m": [[], [0.0], [-0.4]],
+        "estimators.line2d.similarity_threshold": [-1.0, 150.0],
+        "estimators.line2d.matches_per_frame": [0],
+    }
+)
+
+CASES = [(key, value) for key, values in INVALID.items() for value in values]
+
+
+def test_every_key_of_a_scenario_has_its_invalid_values_here():
+    keys = set(leaf_keys(Scenario().to_dict()))
+    assert keys - set(INVALID) == set(), "add the new keys' invalid values to INVALID"
+    assert set(INVALID) - keys == set(), "INVALID names keys the scenario no longer has"
+
+
+@pytest.mark.parametrize(("key", "value"), CASES, ids=[f"{k}={v}" for k, v in CASES])
+def test_an_invalid_value_is_refused_naming_its_key(key, value):
+    with pytest.raises(ConfigError) as info:
+        with_setting(Scenario(), key, value)
+    # the message names the dotted key ('objects.0.rgb' as 'objects[0].rgb')
+    shown = key.replace("objects.0", "objects[0]")
+    assert shown in str(info.value), str(info.value)
