@@ -2,7 +2,7 @@
 mutants. Survivors listed in docs/mutation_equivalents.txt (``mutant_name: why``) are equivalent
 mutants (no test can tell them from the original) and leave the score's denominator.
 
-    python scripts/mutation_report.py mutants/results.txt [--diffs]
+    python scripts/mutation_report.py mutants/results.txt [--recheck mutants/recheck.txt] [--diffs]
 
 Killed and timed-out mutants count as killed; "no tests" (no test reaches the code) as survived.
 """
@@ -39,13 +39,15 @@ def module_of(mutant: str) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results", type=Path)
+    ap.add_argument("--recheck", type=Path, help="scripts/mutation_recheck.py's output (overrides)")
     ap.add_argument("--diffs", action="store_true", help="show each survivor's diff (mutmut show)")
     args = ap.parse_args()
     status = {}
-    for line in args.results.read_text().splitlines():
-        name, sep, state = line.strip().rpartition(": ")
-        if sep:
-            status[name] = state
+    for path in [args.results] + ([args.recheck] if args.recheck and args.recheck.exists() else []):
+        for line in path.read_text().splitlines():
+            name, sep, state = line.strip().rpartition(": ")
+            if sep:
+                status[name] = state
     accepted = equivalents()
     per_module: dict[str, Counter] = defaultdict(Counter)
     survivors = []

@@ -139,3 +139,33 @@ def test_set_replaces_a_whole_section_and_keeps_the_rest():
         "estimators.line2d.distances_m",
         [0.4, 0.5],
     )
+
+
+def test_numbers_yaml_leaves_as_text_are_read_and_the_dump_keeps_flow_lists(tmp_path):
+    from scanbot.config import to_yaml
+
+    # YAML 1.1 reads 1e-4 (no dot) as a string; the loader must take it as the number
+    path = tmp_path / "s.yaml"
+    path.write_text("camera:\n  min_range_m: 1e-1\n")
+    assert load_scenario(path).camera.min_range_m == 0.1
+    path.write_text("camera:\n  min_range_m: nan\n")
+    with pytest.raises(ConfigError, match="'camera.min_range_m' must be a finite number, got 'nan'"):
+        load_scenario(path)
+    text = to_yaml(Scenario())
+    # lists of numbers on one line, sections as blocks, keys in the schema's order
+    assert "  translation_m: [" in text and "objects:\n- model: " in text
+    assert list(yaml.safe_load(text)) == list(Scenario().to_dict())
+
+
+def test_the_dump_refuses_a_non_finite_value_that_bypassed_validation():
+    import dataclasses
+
+    from scanbot.config import to_yaml
+
+    s = Scenario()
+    bad_number = dataclasses.replace(s, camera=dataclasses.replace(s.camera, fx=float("nan")))
+    obj = dataclasses.replace(s.objects[0], rgb=(0.5, float("inf"), 0.5))
+    bad_list = dataclasses.replace(s, objects=(obj,))
+    for scenario in (bad_number, bad_list):
+        with pytest.raises(ValueError, match="^non-finite value in a validated scenario$"):
+            to_yaml(scenario)

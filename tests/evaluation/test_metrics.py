@@ -158,3 +158,25 @@ def test_average_recalls_over_bop_thresholds():
     assert ar_mspd([10.0], 320) == pytest.approx(0.6)  # below 25, 30, ..., 50: 6 of 10
     assert ar_mspd([10.0], 640) == pytest.approx(0.8)  # below 15 ... 50
     assert ar_mssd([], d) == 0.0
+
+
+def test_the_median_rotation_is_chosen_modulo_the_symmetries():
+    # about z at 0, 6 (turned half about x, a symmetry), 4, 10 and 30 degrees: modulo the half
+    # turn the medoid is the 6-degree result (summed distance 36 degrees); ignoring it, the
+    # 4-degree one (38): the mean deviations differ, 36 / 5 against 38 / 5 degrees
+    half_turn = make_T(rpy_to_R(np.array([np.pi, 0.0, 0.0])), np.zeros(3))
+    poses = [make_T(rpy_to_R(np.array([0.0, 0.0, np.radians(a)])), np.zeros(3)) for a in (0, 6, 4, 10, 30)]
+    poses[1] = poses[1] @ half_turn
+    d = deviation_from_median(poses, [np.eye(4), half_turn])
+    assert d["rotation"] == pytest.approx(np.radians(36 / 5))
+    np.testing.assert_allclose(np.degrees(d["rotation_deviations"]), [6, 0, 2, 4, 24], atol=1e-9)
+    np.testing.assert_allclose(d["position_deviations_m"], np.zeros(5), atol=1e-12)
+    with pytest.raises(ValueError, match="at least one pose"):
+        median_pose([])
+
+
+def test_mspd_recall_scales_the_error_to_a_640_pixel_wide_image():
+    # 12.49 px at 320 px wide is 24.98 px at 640: below 25 ... 50, 6 of 10 thresholds
+    assert ar_mspd([12.49], 320) == pytest.approx(0.6)
+    assert ar_mspd([12.51], 320) == pytest.approx(0.5)
+    assert ar_mspd([None, 1.0], 640) == pytest.approx(0.5)  # no estimate counts as wrong

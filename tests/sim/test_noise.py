@@ -12,6 +12,7 @@ from scanbot.sim.noise import (
     apply_rgb_noise,
     incidence_angle_rad,
     nguyen_axial_sigma_m,
+    nguyen_lateral_sigma_px,
     standard_normal_fast,
 )
 
@@ -143,3 +144,77 @@ def test_rgb_noise_sigma_and_switch():
     assert noisy.dtype == np.uint8
     assert abs((noisy.astype(float) - 128).std() - 3.0) < 0.1
     assert apply_rgb_noise(rgb, spec=RgbNoiseSpec(enabled=False), rng=np.random.default_rng(0)) is rgb
+
+
+def doubly_tilted_plane(z0: float, tilt_rad: float, azimuth_rad: float):
+    """Depth of a plane through (0, 0, z0) with its normal tilted by tilt_rad towards the image
+    direction azimuth_rad (so depth changes along u and v), and its true incidence angle per pixel."""
+    n = np.array(
+        [np.sin(tilt_rad) * np.cos(azimuth_rad), np.sin(tilt_rad) * np.sin(azimuth_rad), -np.cos(tilt_rad)]
+    )
+    u, v = np.meshgrid(np.arange(INTR.width), np.arange(INTR.height))
+    rays = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones(u.shape)], axis=-1)
+    depth = (n @ np.array([0, 0, z0]) / (rays @ n)).astype(np.float32)
+    return depth, np.arccos(np.abs(rays @ n) / np.linalg.norm(rays, axis=-1))
+
+
+def test_incidence_angle_of_every_pixel_of_a_plane_tilted_along_both_image_axes():
+    depth, true = doubly_tilted_plane(1.0, 0.6, 0.7)
+    theta = incidence_angle_rad(depth, INTR)
+    assert theta.dtype == np.float32
+    err_deg = np.degrees(np.abs(theta - true))
+    # central differences of a plane's depth: second order, far below a hundredth of a degree
+    assert err_deg[1:-1, 1:-1].max() < 0.01
+    # the border takes its neighbour's gradient, one pixel in (0.1-0.2 degrees off here)
+    assert err_deg.max() < 0.25
+
+
+def test_pixels_without_depth_have_grazing_incidence_and_raise_no_warning():
+    import warnings
+
+    depth, _ = doubly_tilted_plane(1.0, 0.3, 0.2)
+    depth[30:50, 40:90] = 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # 0 / 0 where there is no depth must stay silent
+        theta = incidence_angle_rad(depth, INTR)
+    assert np.all(theta[30:50, 40:90] == np.float32(np.pi / 2))
+    _, true = doubly_tilted_plane(1.0, 0.3, 0.2)
+    assert np.degrees(np.abs(theta - true)[60:, 1:-1]).max() < 0.01  # away from the hole: unchanged
+
+
+def test_every_noise_source_keeps_float32_and_pixels_without_depth_empty():
+    depth, _ = doubly_tilted_plane(0.9, 0.4, 1.0)
+    depth[:60] = 0.0
+    out = apply_depth_noise(
+        depth, intr=INTR, camera=CameraSpec(), spec=DepthNoiseSpec(), rng=np.random.default_rng(1)
+    )
+    # lateral jitter may reach in from the surface (up to ~4 px sigma where the incidence is grazing)
+    assert out.dtype == np.float32 and np.all(out[:35] == 0.0) and (out[70:] > 0).mean() > 0.9
+    assert nguyen_axial_sigma_m(np.array([0.6, 1.0]), np.array([0.0, 0.5])).dtype == np.float32
+    assert nguyen_lateral_sigma_px(np.array([0.0, 0.5])).dtype == np.float32
+
+
+def test_axial_scale_multiplies_the_sigma_and_zero_means_off():
+    depth = np.full((INTR.height, INTR.width), 1.0, np.float32)
+    only_axial = dataclasses.replace(OFF, axial=True)
+
+    def residual_std(scale: float) -> float:
+        spec = dataclasses.replace(only_axial, axial_scale=scale)
+        out = apply_depth_noise(
+            depth, intr=INTR, camera=CameraSpec(), spec=spec, rng=np.random.default_rng(2)
+        )
+        return float((out - depth).std())
+
+    # the same draws scaled: exactly twice the spread
+    assert residual_std(2.0) == pytest.approx(2 * residual_std(1.0), rel=1e-5)
+    # scale 0 draws nothing: the output and the generator's state equal axial noise off
+    rng_a, rng_b = np.random.default_rng(4), np.random.default_rng(4)
+    a = apply_depth_noise(
+        depth,
+        intr=INTR,
+        camera=CameraSpec(),
+        spec=dataclasses.replace(only_axial, axial_scale=0.0),
+        rng=rng_a,
+    )
+    b = apply_depth_noise(depth, intr=INTR, camera=CameraSpec(), spec=OFF, rng=rng_b)
+    assert np.array_equal(a, b) and rng_a.random() == rng_b.random()

@@ -1,0 +1,90 @@
+"""Second pass of the mutation run: re-checks mutants in a fresh interpreter each.
+
+mutmut forks every mutant's test run from a process that has already imported scanbot, so code
+that runs at import time (the config's rule factories such as ``at_least(2)``, field defaults,
+registries) is never run mutated: such mutants come out "survived" or "no tests" although a test
+would catch them. This pass runs pytest in ``mutants/`` with ``MUTANT_UNDER_TEST`` set before
+anything is imported, on the tests of the mutant's package, and records killed/survived.
+
+    python scripts/mutation_recheck.py mutants/results.txt --out mutants/recheck.txt
+    python scripts/mutation_recheck.py mutants/results.txt --out mutants/recheck.txt --modules 'scanbot.config.*'
+
+scripts/mutation_report.py reads --out beside mutmut's results (a recheck overrides pass 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+# the tests that judge each package's mutants; the golden values and the properties see every
+# default and formula of the core
+COMMON = ["tests/test_golden.py", "tests/test_properties.py"]
+TESTS = {
+    "scanbot.config": ["tests/test_config.py", "tests/test_config_rules.py"],
+    "scanbot.geometry": ["tests/geometry"],
+    "scanbot.estimators": ["tests/estimators"],
+    "scanbot.fusion": ["tests/fusion"],
+    "scanbot.evaluation": ["tests/evaluation"],
+    "scanbot.sim.noise": ["tests/sim/test_noise.py"],
+}
+
+
+def tests_for(mutant: str) -> list[str]:
+    for prefix, tests in TESTS.items():
+        if mutant.startswith(prefix + "."):
+            return tests + COMMON
+    return ["tests"]
+
+
+def recheck(mutant: str, timeout_s: float) -> str:
+    env = dict(os.environ, MUTANT_UNDER_TEST=mutant, CI="1", MUJOCO_GL="egl")
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests_for(mutant)]
+    try:
+        run = subprocess.run(cmd, cwd=REPO / "mutants", env=env, capture_output=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        return "timeout"
+    # pytest: 0 all passed, 1 a test failed, 2-4 interrupted/usage/internal error (a mutant that
+    # breaks the import counts as caught, as in mutmut)
+    return "survived" if run.returncode == 0 else "killed"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("results", type=Path, help="`mutmut results --all true` output")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--modules", default="scanbot.*", help="mutant name glob to recheck")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--timeout-s", type=float, default=600.0)
+    args = ap.parse_args()
+    todo = []
+    for line in args.results.read_text().splitlines():
+        name, sep, state = line.strip().rpartition(": ")
+        if sep and state in ("survived", "no tests") and fnmatch.fnmatch(name, args.modules):
+            todo.append(name)
+    done = {}
+    if args.out.exists():  # resume
+        for line in args.out.read_text().splitlines():
+            name, sep, state = line.rpartition(": ")
+            if sep:
+                done[name] = state
+    todo = [n for n in todo if n not in done]
+    print(f"{len(todo)} mutants to recheck ({len(done)} done before)", flush=True)
+    with ThreadPoolExecutor(args.jobs) as pool, args.out.open("a") as out:
+        for i, (name, state) in enumerate(
+            zip(todo, pool.map(lambda n: recheck(n, args.timeout_s), todo), strict=True), 1
+        ):
+            out.write(f"{name}: {state}\n")
+            out.flush()
+            print(f"{i}/{len(todo)} {name}: {state}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,105 @@
+"""Reading scenarios and --set values: every spelling, every refusal's message, the fingerprints."""
+
+import math
+
+import pytest
+
+from scanbot.config import Scenario, load_scenario, parse_setting, with_setting
+from scanbot.config.loading import parse_value
+from scanbot.config.schema import SpecError
+from scanbot.errors import ConfigError, ScanbotError
+
+
+@pytest.mark.parametrize(
+    ("raw", "sign"),
+    [("inf", 1), ("+inf", 1), ("-inf", -1), ("Infinity", 1), ("-INFINITY", -1), (" INF ", 1)],
+)
+def test_every_spelling_of_infinity_is_read_as_a_number(raw, sign):
+    value = parse_value(raw)
+    assert isinstance(value, float) and math.isinf(value) and math.copysign(1, value) == sign
+
+
+@pytest.mark.parametrize("raw", ["nan", "+nan", "-nan", "NaN"])
+def test_every_spelling_of_nan_is_read_as_a_number(raw):
+    value = parse_value(raw)
+    assert isinstance(value, float) and math.isnan(value)
+
+
+def test_values_are_yaml_and_broken_yaml_is_refused():
+    assert parse_value("[0, 0, 0.002]") == [0, 0, 0.002]
+    assert parse_value("null") is None and parse_value("true") is True
+    with pytest.raises(ConfigError, match=r"value '\[1, 2' is not valid YAML"):
+        parse_value("[1, 2")
+    # the first '=' splits: a value may hold one
+    assert parse_setting("name=a=b") == ("name", "a=b")
+    with pytest.raises(ConfigError, match="must look like KEY=VALUE"):
+        parse_setting("=3")
+
+
+def test_a_refused_set_value_names_its_source():
+    with pytest.raises(ConfigError, match=r"^--set: 'seed' must be at least 0"):
+        with_setting(Scenario(), "seed", -1, source="--set")
+
+
+def test_scenario_files_that_cannot_be_read_get_a_message_naming_the_fix(tmp_path):
+    missing = tmp_path / "nope.yaml"
+    with pytest.raises(
+        ConfigError, match="nope.yaml does not exist: pass a YAML file such as scenes/default.yaml"
+    ):
+        load_scenario(missing)
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("camera: [1, 2\n")
+    with pytest.raises(
+        ConfigError, match=r"(?s)broken.yaml is not valid YAML \(.*\); fix the syntax and run again"
+    ):
+        load_scenario(broken)
+    listed = tmp_path / "list.yaml"
+    listed.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="list.yaml must hold a mapping of scenario keys at the top level"):
+        load_scenario(listed)
+    (tmp_path / "empty.yaml").write_text("{}\n")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("seed: -2\n")
+    with pytest.raises(ConfigError, match=r"bad.yaml: 'seed' must be at least 0"):
+        load_scenario(bad)
+    with pytest.raises(ConfigError, match=r"^--seed: 'seed' must be at least 0"):
+        load_scenario(missing.with_name("empty.yaml"), seed=-1)
+
+
+def test_fingerprints_follow_what_each_product_depends_on():
+    base = Scenario()
+    scan, calib = base.scan_fingerprint(), base.calibration_fingerprint()
+    # the scan: the world and the sensors, not what runs on the scan
+    assert with_setting(base, "objects.0.model", "pvc_valve").scan_fingerprint() != scan
+    assert with_setting(base, "estimators.ppf.angle_bins", 24).scan_fingerprint() == scan
+    # the calibration: its own settings, not the objects, and not use_truth / inject_error
+    # (they choose what the pipeline uses, not what the calibration solves)
+    assert with_setting(base, "calibration.poses", 20).calibration_fingerprint() != calib
+    assert with_setting(base, "objects.0.model", "pvc_valve").calibration_fingerprint() == calib
+    assert with_setting(base, "calibration.use_truth", True).calibration_fingerprint() == calib
+    moved = with_setting(base, "calibration.inject_error.translation_m", [0.001, 0.0, 0.0])
+    assert moved.calibration_fingerprint() == calib
+    assert len(scan) == len(calib) == 16 and scan != calib
+
+
+def test_spec_error_carries_its_field_and_message():
+    e = SpecError("max_range_m", "be above min_range_m")
+    assert (e.field, e.message, str(e)) == ("max_range_m", "be above min_range_m", "be above min_range_m")
+
+
+def test_estimator_registration_refuses_a_class_without_name_or_with_unknown_views():
+    from scanbot.estimators.base import Estimator, parse_estimator_list, register
+
+    class Nameless(Estimator):
+        pass
+
+    class Sideways(Estimator):
+        name = "sideways"
+        views = "pixels"
+
+    with pytest.raises(TypeError, match="^Nameless needs a name to be registered$"):
+        register(Nameless)
+    with pytest.raises(TypeError, match="^Sideways.views must be 'keyframes' or 'frames'$"):
+        register(Sideways)
+    with pytest.raises(ScanbotError, match="^unknown estimator.s. icp: choose from "):
+        parse_estimator_list("pca,icp")
