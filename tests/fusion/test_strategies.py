@@ -163,5 +163,7 @@ def test_degenerate_inputs():
     result = strategy("ransac").fuse(views, symmetries=EYE, diameter_m=0.1)
     assert result.T_base_obj is None and "the 3 agreeing estimates all score 0" in result.no_estimate_reason
     assert parse_fusion_list("ransac,hmm") == ["ransac", "hmm"]
-    with pytest.raises(Exception, match="unknown fusion strategy.s. kalman: choose from hmm, mhmm, mpape, particle, ransac"):
+    with pytest.raises(
+        Exception, match="unknown fusion strategy.s. kalman: choose from hmm, mhmm, mpape, particle, ransac"
+    ):
         parse_fusion_list("kalman")
