@@ -95,6 +95,11 @@ def _parser() -> argparse.ArgumentParser:
     cmp.add_argument("--fusion", default=None, help="comma-separated fusion strategies (default: all)")
     cmp.add_argument("--quiet", action="store_true")
 
+    bop = sub.add_parser("export-bop", help="write a scan or a run as a BOP dataset with BOP19 result CSVs")
+    bop.add_argument("run_dir", type=Path, help="the --out of `scanbot scan` or `scanbot run`")
+    bop.add_argument("--out", type=Path, required=True, help="the BOP dataset's directory")
+    bop.add_argument("--dataset", default=None, help="dataset name in the CSV names (default: scanbot)")
+
     cfg = sub.add_parser("config", help="print the resolved scenario (every key with its value) as YAML")
     _scenario_arguments(cfg)
     return parser
@@ -253,6 +258,19 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export_bop(args: argparse.Namespace) -> int:
+    from scanbot.bop.export import export_bop
+
+    summary = export_bop(args.run_dir, args.out, dataset=args.dataset)
+    for note in summary.notes:
+        print(f"note: {note}")
+    print(
+        f"{summary.frames} frames, objects {', '.join(summary.objects)}, {len(summary.csvs)} result CSVs "
+        f"-> {summary.out_dir} (BOP dataset '{summary.dataset}')"
+    )
+    return 0
+
+
 COMMANDS = {
     "scan": _cmd_scan,
     "calibrate": _cmd_calibrate,
@@ -260,6 +278,7 @@ COMMANDS = {
     "run": _cmd_run,
     "compare": _cmd_compare,
     "config": _cmd_config,
+    "export-bop": _cmd_export_bop,
 }
 
 

@@ -25,7 +25,7 @@ LAYERS = (
     ("scanbot.estimators", "scanbot.fusion"),
     ("scanbot.evaluation",),
     ("scanbot.viz",),
-    ("scanbot.stages",),
+    ("scanbot.stages", "scanbot.bop"),
     ("scanbot.experiments", "scanbot.commands"),
     ("scanbot.cli",),
 )

@@ -23,6 +23,12 @@ def _scene(mesh: trimesh.Trimesh) -> o3d.t.geometry.RaycastingScene:
     return scene
 
 
+def ray_cast_hits(mesh_obj: trimesh.Trimesh, origins_obj: np.ndarray, dirs_obj: np.ndarray) -> np.ndarray:
+    """Whether each ray (origins and directions, (N, 3) in the mesh frame) hits the mesh."""
+    rays = np.hstack([origins_obj, dirs_obj]).astype(np.float32)
+    return np.isfinite(_scene(mesh_obj).cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy())
+
+
 def surface_distance_m(
     mesh_obj: trimesh.Trimesh, T_base_obj: np.ndarray, points_base: np.ndarray
 ) -> np.ndarray:

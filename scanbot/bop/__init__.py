@@ -1,0 +1,1 @@
+"""BOP interop: export scans and runs as BOP datasets and result CSVs."""
