@@ -100,6 +100,15 @@ def _parser() -> argparse.ArgumentParser:
     bop.add_argument("--out", type=Path, required=True, help="the BOP dataset's directory")
     bop.add_argument("--dataset", default=None, help="dataset name in the CSV names (default: scanbot)")
 
+    ev = sub.add_parser(
+        "evaluate", help="score an external method's BOP19 result CSV against a run's ground truth"
+    )
+    ev.add_argument("run_dir", type=Path, help="the --out of `scanbot scan` or `scanbot run`")
+    ev.add_argument("--bop-results", type=Path, required=True, metavar="FILE.csv", help="BOP19 results")
+    ev.add_argument(
+        "--out", type=Path, default=None, help="where evaluation.json goes (default: RUN_DIR/evaluation/NAME)"
+    )
+
     cfg = sub.add_parser("config", help="print the resolved scenario (every key with its value) as YAML")
     _scenario_arguments(cfg)
     return parser
@@ -271,6 +280,19 @@ def _cmd_export_bop(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from scanbot.bop.evaluate import evaluate_bop_results, evaluation_table
+
+    payload = evaluate_bop_results(args.run_dir, args.bop_results, args.out)
+    print(evaluation_table(payload))
+    if payload["ignored_rows"]:
+        print(
+            f"note: {payload['ignored_rows']} rows ignored (other objects, or not the best score of their image)"
+        )
+    print(f"-> {payload['path']}")
+    return 0
+
+
 COMMANDS = {
     "scan": _cmd_scan,
     "calibrate": _cmd_calibrate,
@@ -279,6 +301,7 @@ COMMANDS = {
     "compare": _cmd_compare,
     "config": _cmd_config,
     "export-bop": _cmd_export_bop,
+    "evaluate": _cmd_evaluate,
 }
 
 

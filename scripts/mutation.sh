@@ -7,6 +7,7 @@
 #   scripts/mutation.sh                      # the whole core (resumes an interrupted run)
 #   scripts/mutation.sh 'scanbot.fusion.*'   # re-check these mutants only (mutmut name globs)
 #   FRESH=1 scripts/mutation.sh              # start over
+#   RECHECK='scanbot.sim.*' scripts/mutation.sh   # limit pass 2 to these mutants
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${VENV:-.venv}
@@ -14,6 +15,11 @@ PY=$VENV/bin/python
 $PY -c "import mutmut" 2>/dev/null || $PY -m pip install -q 'mutmut>=3.3'
 export CI=1 MUJOCO_GL=egl
 if [ "${FRESH:-0}" = 1 ]; then rm -rf mutants; fi
+# pass 1: mutmut, each mutant's covering tests in a child forked from a server (see pyproject.toml)
 nice -n 19 "$VENV/bin/mutmut" run --max-children "${JOBS:-2}" "$@" || true
 "$VENV/bin/mutmut" results --all true > mutants/results.txt
-$PY scripts/mutation_report.py mutants/results.txt
+# pass 2: every survivor again in a fresh interpreter with today's tests (code that runs at import
+# is never mutated in mutmut's forked children); resumes, so an interrupted pass goes on
+$PY scripts/mutation_recheck.py mutants/results.txt --out mutants/recheck.txt --jobs "${JOBS:-2}" \
+    --modules "${RECHECK:-scanbot.*}"
+$PY scripts/mutation_report.py mutants/results.txt --recheck mutants/recheck.txt

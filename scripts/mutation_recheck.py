@@ -4,7 +4,8 @@ mutmut forks every mutant's test run from a process that has already imported sc
 that runs at import time (the config's rule factories such as ``at_least(2)``, field defaults,
 registries) is never run mutated: such mutants come out "survived" or "no tests" although a test
 would catch them. This pass runs pytest in ``mutants/`` with ``MUTANT_UNDER_TEST`` set before
-anything is imported, on the tests of the mutant's package, and records killed/survived.
+anything is imported, on the tests of the mutant's package (the current tests/, copied into mutants/ first), and records
+killed/survived.
 
     python scripts/mutation_recheck.py mutants/results.txt --out mutants/recheck.txt
     python scripts/mutation_recheck.py mutants/results.txt --out mutants/recheck.txt --modules 'scanbot.config.*'
@@ -16,30 +17,39 @@ from __future__ import annotations
 
 import argparse
 import fnmatch
+import hashlib
 import os
+import shutil
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-# the tests that judge each package's mutants; the golden values and the properties see every
-# default and formula of the core
-COMMON = ["tests/test_golden.py", "tests/test_properties.py"]
+# the tests that judge each package's mutants (the golden values see every default and formula)
+GOLDEN = "tests/test_golden.py::test_result_equals_the_stored_one"
 TESTS = {
-    "scanbot.config": ["tests/test_config.py", "tests/test_config_rules.py"],
-    "scanbot.geometry": ["tests/geometry"],
-    "scanbot.estimators": ["tests/estimators"],
-    "scanbot.fusion": ["tests/fusion"],
-    "scanbot.evaluation": ["tests/evaluation"],
-    "scanbot.sim.noise": ["tests/sim/test_noise.py"],
+    "scanbot.config": ["tests/test_config.py", "tests/test_config_rules.py", "tests/test_config_loading.py"],
+    "scanbot.geometry": ["tests/geometry", "tests/test_properties.py"],
+    "scanbot.estimators": ["tests/estimators", "tests/test_golden.py"],
+    "scanbot.fusion": ["tests/fusion", "tests/test_properties.py", "tests/test_golden.py"],
+    "scanbot.evaluation": ["tests/evaluation", "tests/test_properties.py", f"{GOLDEN}[metrics/tee]"],
+    "scanbot.sim.noise": ["tests/sim/test_noise.py", f"{GOLDEN}[noise/depth]"],
 }
+
+
+def tree_digest(root: Path) -> str:
+    """Hash of the .py and data files under root (not caches)."""
+    h = hashlib.sha256()
+    for path in sorted(p for p in root.rglob("*") if p.is_file() and "__pycache__" not in p.parts):
+        h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()
 
 
 def tests_for(mutant: str) -> list[str]:
     for prefix, tests in TESTS.items():
         if mutant.startswith(prefix + "."):
-            return tests + COMMON
+            return tests
     return ["tests"]
 
 
@@ -59,14 +69,18 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results", type=Path, help="`mutmut results --all true` output")
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--modules", default="scanbot.*", help="mutant name glob to recheck")
+    ap.add_argument("--modules", default="scanbot.*", help="mutant name globs to recheck, comma-separated")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--timeout-s", type=float, default=600.0)
     args = ap.parse_args()
     todo = []
     for line in args.results.read_text().splitlines():
         name, sep, state = line.strip().rpartition(": ")
-        if sep and state in ("survived", "no tests") and fnmatch.fnmatch(name, args.modules):
+        if (
+            sep
+            and state in ("survived", "no tests")
+            and any(fnmatch.fnmatch(name, g) for g in args.modules.split(","))
+        ):
             todo.append(name)
     done = {}
     if args.out.exists():  # resume
@@ -75,6 +89,9 @@ def main() -> int:
             if sep:
                 done[name] = state
     todo = [n for n in todo if n not in done]
+    if tree_digest(REPO / "tests") != tree_digest(REPO / "mutants" / "tests"):  # judge with today's tests
+        shutil.rmtree(REPO / "mutants" / "tests", ignore_errors=True)
+        shutil.copytree(REPO / "tests", REPO / "mutants" / "tests")
     print(f"{len(todo)} mutants to recheck ({len(done)} done before)", flush=True)
     with ThreadPoolExecutor(args.jobs) as pool, args.out.open("a") as out:
         for i, (name, state) in enumerate(

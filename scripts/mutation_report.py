@@ -4,7 +4,9 @@ mutants (no test can tell them from the original) and leave the score's denomina
 
     python scripts/mutation_report.py mutants/results.txt [--recheck mutants/recheck.txt] [--diffs]
 
-Killed and timed-out mutants count as killed; "no tests" (no test reaches the code) as survived.
+Killed and timed-out mutants count as killed; "no tests" (no test reaches the code) as survived;
+mutants an interrupted run has not reached yet ("not checked") are listed as not run, outside
+the score.
 """
 
 from __future__ import annotations
@@ -31,6 +33,10 @@ def equivalents() -> dict[str, str]:
     return out
 
 
+def score(killed: int, tested: int) -> str:
+    return f"{100 * killed / tested:6.1f}%" if tested else "      -"
+
+
 def module_of(mutant: str) -> str:
     """scanbot.fusion.means.x_karcher_mean__mutmut_3 -> scanbot.fusion.means"""
     return re.split(r"\.x[ǁ_]", mutant, maxsplit=1)[0]
@@ -55,6 +61,9 @@ def main() -> int:
         mod = module_of(name)
         if state == "skipped":
             continue
+        if state == "not checked":  # an interrupted run: not in the score, listed as not run
+            per_module[mod]["not run"] += 1
+            continue
         if state in KILLED:
             per_module[mod]["killed"] += 1
         elif name in accepted:
@@ -62,17 +71,19 @@ def main() -> int:
         else:
             per_module[mod]["survived"] += 1
             survivors.append((name, state))
-    print(f"{'module':40s} {'killed':>7s} {'survived':>9s} {'equivalent':>11s} {'score':>7s}")
+    print(f"{'module':40s} {'killed':>7s} {'survived':>9s} {'equivalent':>11s} {'score':>7s} {'not run':>8s}")
     total = Counter()
     for mod, c in sorted(per_module.items()):
         total.update(c)
         tested = c["killed"] + c["survived"]
         print(
-            f"{mod:40s} {c['killed']:7d} {c['survived']:9d} {c['equivalent']:11d} {100 * c['killed'] / max(tested, 1):6.1f}%"
+            f"{mod:40s} {c['killed']:7d} {c['survived']:9d} {c['equivalent']:11d} "
+            f"{score(c['killed'], tested)} {c['not run']:8d}"
         )
     tested = total["killed"] + total["survived"]
     print(
-        f"{'all':40s} {total['killed']:7d} {total['survived']:9d} {total['equivalent']:11d} {100 * total['killed'] / max(tested, 1):6.1f}%"
+        f"{'all':40s} {total['killed']:7d} {total['survived']:9d} {total['equivalent']:11d} "
+        f"{score(total['killed'], tested)} {total['not run']:8d}"
     )
     if survivors:
         print(f"\n{len(survivors)} surviving mutants (not accepted as equivalent):")

@@ -19,6 +19,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from scanbot.bop.results_csv import HEADER, format_row
 from scanbot.calibration import T_tool_cam_for_pipeline, load_handeye
 from scanbot.config import scenario_from_dict
 from scanbot.errors import ScanbotError
@@ -259,8 +260,9 @@ def csv_rows(entry: dict | None, scan: ScanRecord, obj_id: int, frames: list[int
         R, t = T_cam_obj_mm(T_base_cam, np.asarray(entry["T_base_obj"]))
         score = entry.get("score")
         rows.append(
-            f"{SCENE_ID},{im_id},{obj_id},{float(score) if score is not None else 1.0!r},"
-            f"{' '.join(repr(x) for x in R)},{' '.join(repr(x) for x in t)},{float(entry.get('time_s', -1))!r}"
+            format_row(
+                SCENE_ID, im_id, obj_id, 1.0 if score is None else score, R, t, entry.get("time_s", -1)
+            )
         )
     return rows
 
@@ -285,6 +287,6 @@ def write_results(
             if not rows:  # BOP's checker refuses an empty file: no estimate, no file
                 continue
             name = f"{estimator}-{mode}_{dataset}-test.csv"
-            (out / name).write_text("scene_id,im_id,obj_id,score,R,t,time\n" + "\n".join(rows) + "\n")
+            (out / name).write_text(HEADER + "\n" + "\n".join(rows) + "\n")
             written.append(name)
     return written

@@ -14,18 +14,8 @@ from scanbot.calibration import T_tool_cam_for_pipeline
 from scanbot.cli import main
 from scanbot.config import scenario_from_dict
 from scanbot.kinematics import ur5
-from tests.test_cli import SMALL_RUN, write_scenario
 
 BOP_HEADER = "scene_id,im_id,obj_id,score,R,t,time"
-
-
-@pytest.fixture(scope="module")
-def exported(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("bop")
-    run = tmp / "run"
-    assert main(["run", str(write_scenario(tmp, SMALL_RUN)), "--out", str(run), "--quiet"]) == 0
-    assert main(["export-bop", str(run), "--out", str(tmp / "bop"), "--dataset", "tiny"]) == 0
-    return run, tmp / "bop"
 
 
 def load_json_int_keys(path):
