@@ -1,15 +1,20 @@
 """LINE-2D: pose recovery from a rendered view of a known pose, and the template cache."""
 
+import dataclasses
+from types import SimpleNamespace
+
 import mujoco
 import numpy as np
 import pytest
 
-from scanbot.config import Line2DSpec
-from scanbot.estimators.line2d import match_frame
+from scanbot.config import IcpSpec, Line2DSpec
+from scanbot.estimators.base import EstimatorContext, model_cloud
+from scanbot.estimators.line2d import Line2DEstimator, match_frame
 from scanbot.estimators.line2d_library import _template_world, load_or_build_library, view_directions
 from scanbot.geometry.camera import Intrinsics, convert_camera_axes
 from scanbot.geometry.se3 import inv_T, look_at, make_T, quat_wxyz_from_R, rpy_to_R
 from scanbot.models import get_model
+from scanbot.perception.views import ObjectCloud
 from scanbot.sim.camera import RGBDRenderer
 from tests.helpers import errors
 
@@ -85,3 +90,55 @@ def test_blank_frame_has_no_match():
     lib = load_or_build_library(info, INTR, SPEC, (0.45,), progress=False)
     blank = np.full((240, 320, 3), 40, np.uint8)
     assert match_frame(lib, blank, np.zeros((240, 320), np.float32), INTR, SPEC) == []
+
+
+def rendered_view(info, T_base_cam):
+    """A view of the object from a template's direction, 3 cm farther and turned off the grid
+    (as in the pose-recovery test), with the camera placed at T_base_cam."""
+    direction = view_directions(SPEC.subdivisions, SPEC.min_elevation_deg)[2]
+    T_obj_cam = look_at(0.48 * direction, np.zeros(3)) @ make_T(
+        rpy_to_R(np.radians([2.0, -1.5, 3.0])), np.zeros(3)
+    )
+    rgb, depth = render(info, T_obj_cam)
+    view = SimpleNamespace(rgb=rgb, depth_m=depth, intrinsics=INTR, T_base_cam=T_base_cam, cloud=None)
+    return view, T_base_cam @ inv_T(T_obj_cam)
+
+
+def test_estimate_view_gives_base_frame_candidates_scored_in_0_1_and_a_trace():
+    info = get_model("pvc_tee")
+    model = model_cloud(info)
+    est = Line2DEstimator(SPEC, model=model, context=EstimatorContext(INTR, standoff_m=0.45))
+    T_base_cam = make_T(rpy_to_R(np.radians([170.0, 10.0, 40.0])), np.array([0.5, -0.2, 0.6]))
+    view, T_base_obj = rendered_view(info, T_base_cam)
+    e = est.estimate_view(view)
+    assert e.no_estimate_reason is None and e.candidates and 0 < e.time_s < 60
+    err = errors(e.best, T_base_obj, info)  # in the base frame: the camera pose was applied
+    assert err.rot_err_deg < 5.0 and err.trans_err_mm < 5.0
+    scores = [s for _, s in e.candidates]
+    assert all(SPEC.similarity_threshold / 100 <= s <= 1.0 for s in scores)
+    assert e.trace["labels"] == [f"{100 * s:.1f} %" for s in scores]
+    boxes = e.trace["boxes_xywh"]
+    assert len(boxes) == len(scores) and all(w > 10 and h > 10 for _, _, w, h in boxes)
+    assert est.entry_extras() == {"templates": len(est.library), "template_build_s": est.library.build_s}
+    # with ICP on a cloud of the object: the candidates are polished onto it, scores kept
+    polish = dataclasses.replace(SPEC, icp=IcpSpec(enabled=True))
+    est = Line2DEstimator(polish, model=model, context=EstimatorContext(INTR, standoff_m=0.45))
+    R = T_base_obj[:3, :3]
+    view.cloud = ObjectCloud(model.points @ R.T + T_base_obj[:3, 3], model.normals @ R.T)
+    polished = est.estimate_view(view)
+    err = errors(polished.best, T_base_obj, info)
+    assert err.rot_err_deg < 0.1 and err.trans_err_mm < 0.1
+    assert [s for _, s in polished.candidates] == scores[: len(polished.candidates)]
+
+
+def test_estimate_view_without_a_match_says_why():
+    info = get_model("pvc_valve")
+    est = Line2DEstimator(SPEC, model=model_cloud(info), context=EstimatorContext(INTR, standoff_m=0.45))
+    blank = SimpleNamespace(
+        rgb=np.full((240, 320, 3), 40, np.uint8), depth_m=np.zeros((240, 320), np.float32),
+        intrinsics=INTR, T_base_cam=np.eye(4), cloud=None,
+    )  # fmt: skip
+    e = est.estimate_view(blank)
+    assert e.candidates == [] and e.best is None and e.time_s > 0
+    assert e.no_estimate_reason == "no template matched above 70 % similarity"
+    assert e.trace == {"boxes_xywh": [], "labels": []}
