@@ -169,3 +169,14 @@ def test_the_dump_refuses_a_non_finite_value_that_bypassed_validation():
     for scenario in (bad_number, bad_list):
         with pytest.raises(ValueError, match="^non-finite value in a validated scenario$"):
             to_yaml(scenario)
+
+
+def test_a_long_list_stays_on_one_line_in_the_dump():
+    from scanbot.config import to_yaml
+
+    # the dump wraps at 100 characters (PyYAML's default is 80): a 90-character list stays whole
+    distances = [round(0.3 + 0.011 * i, 3) for i in range(11)]
+    text = to_yaml(with_setting(Scenario(), "estimators.line2d.distances_m", distances))
+    (line,) = [x for x in text.splitlines() if "distances_m:" in x]
+    assert 80 < len(line) <= 100 and line.strip().endswith("]")
+    assert yaml.safe_load(text)["estimators"]["line2d"]["distances_m"] == distances

@@ -58,7 +58,7 @@ def parse_setting(text: str) -> tuple[str, Any]:
 
 def parse_value(raw: str) -> Any:
     if raw.strip().lower() in ("nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "-infinity"):
-        return float(raw.strip().lower().replace("infinity", "inf"))
+        return float(raw)  # Python reads nan, inf and infinity in any case, signed, padded
     try:
         return yaml.safe_load(raw)
     except yaml.YAMLError as exc:

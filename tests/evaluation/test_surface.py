@@ -8,6 +8,7 @@ import trimesh
 from scanbot.evaluation.surface import (
     aligned_surface_distance_m,
     completeness,
+    ray_cast_hits,
     surface_distance_m,
     visible_surface_samples,
 )
@@ -147,3 +148,33 @@ def test_aligned_distance_removes_a_rigid_offset_but_keeps_the_shape_error():
     np.testing.assert_array_equal(
         aligned_surface_distance_m(mesh, T_BASE_OBJ, few), surface_distance_m(mesh, T_BASE_OBJ, few)
     )
+
+
+def test_single_points_and_the_thresholds_edge():
+    mesh = trimesh.creation.box(extents=(1.0, 1.0, 2 * PLATE_TOP_M))
+    one = transform_points(T_BASE_OBJ, np.array([[0.0, 0.0, PLATE_TOP_M + 0.003]]))
+    np.testing.assert_allclose(surface_distance_m(mesh, T_BASE_OBJ, one), [0.003], atol=1e-6)
+    # strictly within: a point exactly 2 mm away does not count (0.002 is exact in binary64 here)
+    assert completeness(np.zeros((1, 3)), np.array([[0.0, 0.0, 0.002]])) == 0.0
+    assert completeness(np.zeros((1, 3)), np.array([[0.0, 0.0, 0.0019]])) == 1.0
+    assert completeness(np.zeros((2, 3)), np.array([[0.0, 0.0, 0.001]])) == 1.0  # one point, many samples
+
+
+def test_six_points_are_fitted_before_measuring():
+    mesh = trimesh.creation.box(extents=(0.1, 0.08, 0.06))
+    # six points on three faces, all shifted 1 mm along x: a rigid offset, no shape error
+    points_obj = np.array(
+        [[0.05, 0.01, 0.0], [0.05, -0.02, 0.01], [-0.01, 0.04, 0.0], [0.02, 0.04, -0.01],
+         [0.0, 0.01, 0.03], [-0.02, -0.01, 0.03]]
+    )  # fmt: skip
+    points_base = transform_points(T_BASE_OBJ, points_obj + [0.001, 0.0, 0.0])
+    plain = surface_distance_m(mesh, T_BASE_OBJ, points_base)
+    aligned = aligned_surface_distance_m(mesh, T_BASE_OBJ, points_base)
+    assert plain.max() > 5e-4 and aligned.max() < plain.max() / 3
+
+
+def test_ray_cast_hits_the_plate_and_misses_beside_it():
+    mesh = trimesh.creation.box(extents=(1.0, 1.0, 2 * PLATE_TOP_M))
+    origins = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [0.7, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    dirs = np.array([[0.0, 0.0, -1.0], [0.4, 0.0, -1.0], [0.0, 0.0, -1.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_array_equal(ray_cast_hits(mesh, origins, dirs), [True, True, False, False])

@@ -218,3 +218,13 @@ def test_axial_scale_multiplies_the_sigma_and_zero_means_off():
     )
     b = apply_depth_noise(depth, intr=INTR, camera=CameraSpec(), spec=OFF, rng=rng_b)
     assert np.array_equal(a, b) and rng_a.random() == rng_b.random()
+
+
+def test_float64_depth_comes_back_float32_and_empty_pixels_stay_empty_at_zero_min_range():
+    depth = np.full((INTR.height, INTR.width), 1.0)  # float64 in
+    depth[:, :30] = 0.0
+    near = CameraSpec(min_range_m=0.0)  # the range check then keeps anything above 0
+    spec = dataclasses.replace(OFF, axial=True, quantization=True)
+    out = apply_depth_noise(depth, intr=INTR, camera=near, spec=spec, rng=np.random.default_rng(8))
+    assert out.dtype == np.float32
+    assert np.all(out[:, :30] == 0.0) and np.all(out[:, 31:] > 0.9)
