@@ -103,3 +103,32 @@ def test_estimator_registration_refuses_a_class_without_name_or_with_unknown_vie
         register(Sideways)
     with pytest.raises(ScanbotError, match="^unknown estimator.s. icp: choose from "):
         parse_estimator_list("pca,icp")
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        (
+            {"camera": {"fxx": 500}},
+            "t.yaml: unknown key 'camera.fxx' (did you mean 'fx'?); valid keys here: width, height, fx, fy,",
+        ),
+        (
+            {"cameraa": 1},
+            "t.yaml: unknown key 'cameraa' (did you mean 'camera'?); valid keys here: name, seed,",
+        ),
+        (
+            {"estimators": {"centroid": {}}},
+            "t.yaml: unknown key 'estimators.centroid'; valid keys here: pca, ppf, line2d",
+        ),
+        (
+            {"fusion": {"ransac": {"zzz": 1}}},
+            "t.yaml: unknown key 'fusion.ransac.zzz'; valid keys here: translation_threshold_m, rotation_threshold_deg",
+        ),
+    ],
+)
+def test_an_unknown_key_in_a_file_names_the_closest_and_the_valid_ones(data, message):
+    from scanbot.config import scenario_from_dict
+
+    with pytest.raises(ConfigError) as info:
+        scenario_from_dict(data, source="t.yaml")
+    assert str(info.value).startswith(message)

@@ -282,18 +282,3 @@ def _number_text(text: str, key: str, source: str) -> float | str:
     if not math.isfinite(number):
         raise ConfigError(f"{source}: '{key}' must be a finite number, got {text!r}")
     return number
-
-
-def spec_fields(cls: type, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field, type]]:
-    """Every leaf field of a spec tree as (dotted key, field, owning spec class); SpecTable
-    sections are walked through their registries. For tests and documentation."""
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        key = f"{prefix}{f.name}"
-        if "registry" in f.metadata:
-            for name, spec_cls in f.metadata["registry"].items():
-                yield from spec_fields(spec_cls, f"{key}.{name}.")
-        elif dataclasses.is_dataclass(hints[f.name]):
-            yield from spec_fields(hints[f.name], key + ".")
-        else:
-            yield key, f, cls
