@@ -142,3 +142,19 @@ def test_estimate_view_without_a_match_says_why():
     assert e.candidates == [] and e.best is None and e.time_s > 0
     assert e.no_estimate_reason == "no template matched above 70 % similarity"
     assert e.trace == {"boxes_xywh": [], "labels": []}
+
+
+def test_line2d_refuses_point_clouds_and_every_estimator_checks_them_first():
+    info = get_model("pvc_tee")
+    model = model_cloud(info)
+    est = Line2DEstimator(SPEC, model=model, context=EstimatorContext(INTR, standoff_m=0.45))
+    e = est.estimate_cloud(ObjectCloud(model.points, model.normals))
+    assert e.candidates == [] and e.no_estimate_reason == "line2d does not estimate from point clouds"
+    assert e.time_s >= 0
+    few = est.estimate_cloud(ObjectCloud(model.points[:49], model.normals[:49]))
+    assert few.no_estimate_reason == "49 object points, line2d needs at least 50"
+    bad = model.points.copy()
+    bad[3, 1] = np.nan
+    assert est.estimate_cloud(ObjectCloud(bad, model.normals)).no_estimate_reason == (
+        "the object cloud holds non-finite points"
+    )
