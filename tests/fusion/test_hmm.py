@@ -116,7 +116,12 @@ def test_fused_pose_is_the_latest_estimate_in_its_viterbi_state_with_details():
     assert result.details["frame"] == 2  # the latest view
     # each view's camera position in the object frame: azimuth -100, -60, -20 at 40 degrees up
     assert result.details["state_path"] == [HMM.sector(T_obj, v.T_base_cam) for v in views]
-    assert result.details["log_prob"] < 0
+    # eq. (1)-(7) along the path: uniform prior 1/24, emission 0.8 in each visited state, and the
+    # motion transitions between consecutive cameras
+    p = result.details["state_path"]
+    A = [HMM.transition(a.T_base_cam, b.T_base_cam) for a, b in zip(views, views[1:], strict=False)]
+    expected = np.log(1 / 24) + 3 * np.log(0.8) + np.log(A[0][p[0], p[1]]) + np.log(A[1][p[1], p[2]])
+    assert result.details["log_prob"] == pytest.approx(expected, rel=1e-9)
 
 
 def test_estimates_below_the_emission_floor_give_no_estimate():
