@@ -90,3 +90,43 @@ def test_mpape_reports_its_groups_and_score_and_weighs_only_the_top_candidates()
     top3 = MPAPEFusion(MPAPESpec(top_k=3)).fuse(views, symmetries=[np.eye(4)], diameter_m=0.13)
     assert np.abs(top3.T_base_obj[:3, 3] - common[:3, 3]).max() < 1e-6
     assert np.abs(top2.T_base_obj[:3, 3] - common[:3, 3]).max() > 0.01
+
+
+def test_ransac_weighs_its_inliers_reports_their_share_and_breaks_ties_by_order():
+    thr = {"translation_threshold_m": 0.005, "rotation_threshold_rad": 0.05}
+    poses = [near(TRUTH, dx) for dx in (0.0, 0.001, 0.002)] + [make_T(np.eye(3), np.array([2.0, 0, 0]))]
+    result = ransac_se3(poses, [0.1, 0.1, 0.4, 0.9], **thr)  # low scores: their sum is under 1
+    assert sorted(result.inliers) == [0, 1, 2] and result.confidence == pytest.approx(3 / 4)
+    # the score-weighted mean: (0 * 0.1 + 1 * 0.1 + 2 * 0.4) / 0.6 = 1.5 mm along the model's x
+    offset = np.linalg.inv(TRUTH) @ result.T_base_obj
+    assert offset[0, 3] == pytest.approx(0.0015, abs=1e-9)
+    refused = ransac_se3(poses[:2] + poses[3:], **thr)
+    assert refused.confidence == pytest.approx(2 / 3) and sorted(refused.inliers) == [0, 1]
+    # one estimate alone is a consensus of one when one is enough
+    alone = ransac_se3([poses[3], poses[0]], [0.5, 0.5], min_inliers=1, **thr)
+    assert alone.T_base_obj is not None and len(alone.inliers) == 1
+    # two clusters of three, equal in count and score: the first found wins
+    other = make_T(np.eye(3), np.array([-1.0, 0.0, 0.0]))
+    tie = ransac_se3(poses[:3] + [near(other, dx) for dx in (0.0, 0.001, 0.002)], **thr)
+    assert sorted(tie.inliers) == [0, 1, 2]
+
+
+def test_the_shared_checks_before_any_strategy_runs():
+    from scanbot.fusion.base import ViewEstimates
+
+    strategy = STRATEGIES["mpape"](FUSION_SPECS["mpape"]())
+    empty = strategy.fuse([ViewEstimates(0, 0.0, np.eye(4), [])], symmetries=[np.eye(4)], diameter_m=0.1)
+    assert (empty.T_base_obj, empty.confidence, empty.no_estimate_reason) == (
+        None,
+        0.0,
+        "no view has an estimate",
+    )
+    zeros = [ViewEstimates(i, 0.0, np.eye(4), [(TRUTH, 0.0)]) for i in range(3)]
+    zero = strategy.fuse(zeros, symmetries=[np.eye(4)], diameter_m=0.1)
+    assert zero.confidence == 0.0 and zero.no_estimate_reason == (
+        "every per-view estimate scores 0 (e.g. ICP fitness 0): there is nothing to weigh"
+    )
+    one = strategy.fuse([ViewEstimates(4, 0.0, np.eye(4), [(TRUTH, np.float32(0.25))])], symmetries=[np.eye(4)],
+                        diameter_m=0.1)  # fmt: skip
+    assert one.T_base_obj is TRUTH and type(one.confidence) is float and one.confidence == 0.25
+    assert one.details == {"note": "one view only (frame 4): its best estimate"}

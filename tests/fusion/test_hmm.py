@@ -139,3 +139,15 @@ def test_of_equal_scores_in_one_sector_the_first_candidate_wins():
     views = views_orbiting(lambda i, az: [(a, 0.7), (b, 0.7)])
     result = HMM.fuse(views, symmetries=[np.eye(4)], diameter_m=0.1, centre_obj=np.zeros(3))
     assert result.T_base_obj is a
+
+
+def test_fuse_hands_the_bounding_box_centre_to_the_sectors():
+    centre = np.array([0.3, 0.0, 0.0])  # far off the model origin: sectors seen from it differ
+    views = [
+        ViewEstimates(i, 0.1 * i, camera_at(az, 40.0, centre=centre), [(np.eye(4), 0.8)])
+        for i, az in enumerate((-100.0, -60.0, -20.0))
+    ]
+    result = HMM.fuse(views, symmetries=[np.eye(4)], diameter_m=0.1, centre_obj=centre)
+    assert result.details["state_path"] == [HMM.sector(np.eye(4), v.T_base_cam, centre) for v in views]
+    around_origin = [HMM.sector(np.eye(4), v.T_base_cam, np.zeros(3)) for v in views]
+    assert around_origin != result.details["state_path"]
