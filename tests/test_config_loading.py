@@ -132,3 +132,10 @@ def test_an_unknown_key_in_a_file_names_the_closest_and_the_valid_ones(data, mes
     with pytest.raises(ConfigError) as info:
         scenario_from_dict(data, source="t.yaml")
     assert str(info.value).startswith(message)
+
+
+def test_spec_tables_compare_by_their_entries():
+    a, b = Scenario().estimators, Scenario().estimators
+    assert a == b and hash(a) == hash(b)
+    assert a != with_setting(Scenario(), "estimators.ppf.angle_bins", 24).estimators
+    assert a != "pca" and a != {"pca": None}

@@ -171,7 +171,7 @@ def test_the_median_rotation_is_chosen_modulo_the_symmetries():
     assert d["rotation"] == pytest.approx(np.radians(36 / 5))
     np.testing.assert_allclose(np.degrees(d["rotation_deviations"]), [6, 0, 2, 4, 24], atol=1e-9)
     np.testing.assert_allclose(d["position_deviations_m"], np.zeros(5), atol=1e-12)
-    with pytest.raises(ValueError, match="at least one pose"):
+    with pytest.raises(ValueError, match="^median_pose needs at least one pose$"):
         median_pose([])
 
 
