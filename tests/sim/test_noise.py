@@ -228,3 +228,43 @@ def test_float64_depth_comes_back_float32_and_empty_pixels_stay_empty_at_zero_mi
     out = apply_depth_noise(depth, intr=INTR, camera=near, spec=spec, rng=np.random.default_rng(8))
     assert out.dtype == np.float32
     assert np.all(out[:, :30] == 0.0) and np.all(out[:, 31:] > 0.9)
+
+
+def test_random_dropout_drops_its_share_beside_the_edge_dropout():
+    depth = np.full((INTR.height, INTR.width), 1.0, np.float32)
+    depth[:, 80:] = 1.3  # a jump: edge dropout takes the columns beside it
+    spec = dataclasses.replace(OFF, edge_dropout=True, random_dropout=0.2)
+    out = apply_depth_noise(depth, intr=INTR, camera=CameraSpec(), spec=spec, rng=np.random.default_rng(9))
+    assert np.all(out[:, 79:81] == 0)  # the edge stays dropped
+    flat = out[:, 10:70]
+    assert abs((flat == 0).mean() - 0.2) < 0.02  # 7200 pixels: 4.7 sigma of a binomial share
+
+
+def test_the_working_range_keeps_its_edges():
+    # 0.5 m and 3.5 m are exact in float32: on the limits a pixel is kept
+    depth = np.full((INTR.height, INTR.width), 0.5, np.float32)
+    depth[:, 80:] = 3.5
+    cam = CameraSpec(min_range_m=0.5, max_range_m=3.5)
+    out = apply_depth_noise(depth, intr=INTR, camera=cam, spec=OFF, rng=np.random.default_rng(0))
+    assert np.array_equal(out, depth)
+
+
+def test_grazing_incidence_is_capped_at_89_degrees():
+    at_89 = nguyen_axial_sigma_m(np.array([1.0]), np.radians(89.0))
+    assert np.isfinite(nguyen_axial_sigma_m(np.array([1.0]), np.pi / 2)).all()
+    assert nguyen_axial_sigma_m(np.array([1.0]), np.pi / 2) == pytest.approx(at_89)
+    assert nguyen_lateral_sigma_px(np.array([np.pi / 2])) == pytest.approx(
+        nguyen_lateral_sigma_px(np.radians(89.0))
+    )
+
+
+def test_rgb_noise_below_one_level_still_applies_and_stays_uint8():
+    rgb = np.full((120, 160, 3), 100, np.uint8)
+    out = apply_rgb_noise(rgb, spec=RgbNoiseSpec(sigma=0.6), rng=np.random.default_rng(3))
+    assert out.dtype == np.uint8 and out.shape == rgb.shape
+    # sigma 0.6: a draw rounds away from 0 when |n| > 0.5, i.e. for 40 % of the values
+    assert 0.35 < (out != 100).mean() < 0.45
+    bright = apply_rgb_noise(
+        np.full((60, 80, 3), 254, np.uint8), spec=RgbNoiseSpec(sigma=5.0), rng=np.random.default_rng(4)
+    )
+    assert bright.dtype == np.uint8 and bright.max() == 255  # saturates, does not wrap
