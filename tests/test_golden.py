@@ -62,6 +62,19 @@ def fusion_case(strategy: str) -> dict:
     return {"T_base_obj": result.T_base_obj.tolist(), "confidence": result.confidence}
 
 
+def few_views_case(strategy: str) -> dict:
+    """Three views only: the initial particles, the first transitions and the first groups still
+    shape the result (over a long arc the observations take over). The first view also holds a
+    weak wrong candidate, so that how the first particles are drawn matters."""
+    views = arc_views(0.0, seed=8)[:3]
+    wrong = views[0].candidates[0][0] @ make_T(rpy_to_R(np.radians([0.0, 0.0, 25.0])), np.array([0.01, 0, 0]))
+    views[0].candidates = [*views[0].candidates, (wrong, 0.3)]
+    result = STRATEGIES[strategy](FUSION_SPECS[strategy]()).fuse(
+        views, symmetries=[np.eye(4)], diameter_m=0.13, seed=4
+    )
+    return {"T_base_obj": result.T_base_obj.tolist(), "confidence": result.confidence}
+
+
 def noise_case() -> dict:
     intr = Intrinsics(width=160, height=120, fx=142.575, fy=142.575, cx=79.5, cy=59.5)
     u, v = np.meshgrid(np.arange(160), np.arange(120))
@@ -94,6 +107,7 @@ CASES = {
         for e, n in [("pca", "pvc_tee"), ("ppf", "pvc_elbow"), ("ppf", "pvc_valve")]
     },  # fmt: skip
     **{f"fusion/{s}": (fusion_case, (s,)) for s in sorted(STRATEGIES)},
+    **{f"fusion-3-views/{s}": (few_views_case, (s,)) for s in sorted(STRATEGIES)},
     "noise/depth": (noise_case, ()),
     "metrics/tee": (metrics_case, ()),
 }

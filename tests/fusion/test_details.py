@@ -130,3 +130,13 @@ def test_the_shared_checks_before_any_strategy_runs():
                         diameter_m=0.1)  # fmt: skip
     assert one.T_base_obj is TRUTH and type(one.confidence) is float and one.confidence == 0.25
     assert one.details == {"note": "one view only (frame 4): its best estimate"}
+
+
+def test_a_first_view_that_scores_zero_still_seeds_the_particles():
+    views = arc_views(0.0, seed=2)[:4]
+    (T, s), far = views[0].candidates[0], make_T(np.eye(3), np.array([1.0, 0.0, 0.0]))
+    views[0].candidates = [(T, s), (far, 0.0)]  # a candidate that scores 0 (e.g. ICP fitness 0)
+    result = STRATEGIES["particle"](FUSION_SPECS["particle"]()).fuse(
+        views, symmetries=[np.eye(4)], diameter_m=0.13
+    )
+    assert result.T_base_obj is not None and np.abs(result.T_base_obj[:3, 3] - T[:3, 3]).max() < 0.01
