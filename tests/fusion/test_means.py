@@ -115,3 +115,22 @@ def test_ransac_rejects_bad_input():
 def test_pose_mean_methods_agree():
     poses = [make_T(so3_exp(np.array([0.01 * i, 0, 0])), np.array([i, 0, 0.0])) for i in range(3)]
     assert np.allclose(pose_mean(poses, method="karcher"), pose_mean(poses, method="chordal"), atol=1e-5)
+
+
+def test_chordal_mean_stays_a_rotation_when_the_weighted_sum_is_a_reflection():
+    # half-turns about x, y and z weighted 1, 1, 1.5: the sum diag(-1.5, -1.5, -0.5) has a
+    # negative determinant; the rotation nearest it (max trace of R^T M) is the half-turn about z
+    half = [np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0])]
+    mean = chordal_mean(half, np.array([1.0, 1.0, 1.5]))
+    np.testing.assert_allclose(mean, np.diag([-1.0, -1.0, 1.0]), atol=1e-12)
+
+
+def test_weights_are_checked_with_a_clear_message():
+    R = [np.eye(3), so3_exp(np.array([0.0, 0.0, 0.3]))]
+    for bad in ([1.0], [1.0, 1.0, 1.0], [1.0, -0.5], [0.0, 0.0]):
+        with pytest.raises(
+            ValueError, match="^weights must be non-negative, one per pose, and not all zero$"
+        ):
+            chordal_mean(R, np.array(bad))
+    # a zero weight is allowed: that rotation just does not count
+    np.testing.assert_allclose(karcher_mean(R, np.array([1.0, 0.0])), np.eye(3), atol=1e-9)
