@@ -77,3 +77,11 @@ def test_pca_icp_recovers_a_known_pose_of_a_noise_free_model_cloud(name):
 def test_too_few_points_is_no_estimate():
     est = make_estimator("pca", "pvc_tee").estimate_cloud(cloud(np.zeros((5, 3)), np.ones((5, 3))))
     assert est.best is None and "needs at least" in est.no_estimate_reason
+
+
+def test_a_view_without_object_pixels_says_so():
+    from types import SimpleNamespace
+
+    est = make_estimator("pca", "pvc_tee").estimate_view(SimpleNamespace(index=7, cloud=None))
+    assert est.candidates == [] and est.best is None and 0 <= est.time_s < 1.0
+    assert est.no_estimate_reason == "frame 7 has no object pixels after segmentation"
