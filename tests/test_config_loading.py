@@ -139,3 +139,23 @@ def test_spec_tables_compare_by_their_entries():
     assert a == b and hash(a) == hash(b)
     assert a != with_setting(Scenario(), "estimators.ppf.angle_bins", 24).estimators
     assert a != "pca" and a != {"pca": None}
+
+
+def test_rule_messages_show_the_interval_and_closed_ends_accept_their_limit():
+    from scanbot.config import scenario_from_dict
+
+    cases = [
+        (
+            {"noise": {"depth": {"grazing_angle_deg": 90.0}}},
+            "'noise.depth.grazing_angle_deg' must be within (0, 90)",
+        ),
+        ({"fusion": {"mpape": {"views": 11}}}, "'fusion.mpape.views' must be within [1, 10], got 11"),
+        ({"robot": {"ik_seed_rad": [0.0, 1.0]}}, "'robot.ik_seed_rad' must hold 6 values"),
+    ]
+    for data, message in cases:
+        with pytest.raises(ConfigError) as info:
+            scenario_from_dict(data, source="t.yaml")
+        assert message in str(info.value)
+    assert scenario_from_dict({"fusion": {"mpape": {"views": 10}}}).fusion.mpape.views == 10  # [1, 10]
+    with pytest.raises(AttributeError, match="nope"):
+        _ = Scenario().estimators.nope

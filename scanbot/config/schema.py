@@ -43,7 +43,6 @@ class Rule:
     """``test`` applies to a value, or to each item of a tuple unless ``whole``; ``expectation``
     completes "must ..." in the message."""
 
-    kind: str
     test: Callable[[Any], bool]
     expectation: str
     whole: bool = False
@@ -54,31 +53,30 @@ class Rule:
         return None if self.test(value) else f"must {self.expectation}"
 
 
-positive = Rule("positive", lambda v: v > 0, "be positive")
-non_negative = Rule("non_negative", lambda v: v >= 0, "be >= 0")
-probability = Rule("probability", lambda v: 0 <= v <= 1, "be within [0, 1]")
-nonempty = Rule("nonempty", lambda v: len(v) > 0, "not be empty", whole=True)
+positive = Rule(lambda v: v > 0, "be positive")
+non_negative = Rule(lambda v: v >= 0, "be >= 0")
+probability = Rule(lambda v: 0 <= v <= 1, "be within [0, 1]")
+nonempty = Rule(lambda v: len(v) > 0, "not be empty", whole=True)
 
 
 def within(lo: float, hi: float, *, open_lo: bool = False, open_hi: bool = False) -> Rule:
     left, right = "(" if open_lo else "[", ")" if open_hi else "]"
     return Rule(
-        "within",
         lambda v: (v > lo if open_lo else v >= lo) and (v < hi if open_hi else v <= hi),
         f"be within {left}{lo:g}, {hi:g}{right}",
     )
 
 
 def at_least(n: float) -> Rule:
-    return Rule("at_least", lambda v: v >= n, f"be at least {n:g}")
+    return Rule(lambda v: v >= n, f"be at least {n:g}")
 
 
 def one_of(*choices: str) -> Rule:
-    return Rule("one_of", lambda v: v in choices, "be one of " + ", ".join(f"'{c}'" for c in choices))
+    return Rule(lambda v: v in choices, "be one of " + ", ".join(f"'{c}'" for c in choices))
 
 
 def length(n: int) -> Rule:
-    return Rule("length", lambda v: len(v) == n, f"hold {n} values", whole=True)
+    return Rule(lambda v: len(v) == n, f"hold {n} values", whole=True)
 
 
 def param(default: Any, *rules: Rule) -> Any:
