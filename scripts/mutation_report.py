@@ -33,6 +33,16 @@ def equivalents() -> dict[str, str]:
     return out
 
 
+def still_exists(mutant: str) -> bool:
+    """Whether the mutated function is still in today's source (a run outlives edits; mutants
+    of a function removed since then are not counted)."""
+    module, _, rest = mutant.partition(".x")
+    rest = re.sub(r"__mutmut_\d+$", "", rest)
+    func = rest.split("ǁ")[-1] if rest.startswith("ǁ") else rest[1:]  # x_name or xǁClassǁname
+    path = REPO / (module.replace(".", "/") + ".py")
+    return path.exists() and re.search(rf"def {re.escape(func)}\(", path.read_text()) is not None
+
+
 def score(killed: int, tested: int) -> str:
     return f"{100 * killed / tested:6.1f}%" if tested else "      -"
 
@@ -59,7 +69,7 @@ def main() -> int:
     survivors = []
     for name, state in sorted(status.items()):
         mod = module_of(name)
-        if state == "skipped":
+        if state == "skipped" or not still_exists(name):
             continue
         if state == "not checked":  # an interrupted run: not in the score, listed as not run
             per_module[mod]["not run"] += 1

@@ -1,5 +1,7 @@
 """PCA with the paper's sign fix: Algorithm 1, every row of Table 1, and known poses recovered."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -43,10 +45,12 @@ ROWS = [
 
 
 @pytest.mark.parametrize(("determined", "expected"), ROWS, ids=[f"row{i + 1}" for i in range(8)])
-def test_table1_row(axes, determined, expected):
+@pytest.mark.parametrize("flips", list(itertools.product((1.0, -1.0), repeat=3)), ids=str)
+def test_table1_row(axes, determined, expected, flips):
     rx, ry, rz = axes
-    # determined axes come back from Algorithm 1 possibly flipped; flip y to show it is used
-    signed = [rx, -ry, rz]
+    # determined axes come back from Algorithm 1 possibly flipped: every combination of flips,
+    # so that a row using another row's axes (or the raw r* of an undetermined one) shows
+    signed = [f * a for f, a in zip(flips, (rx, ry, rz), strict=True)]
     s = [a if d else U for a, d in zip(signed, determined, strict=True)]
     x, y, z = (signed[i] if determined[i] else (rx, ry, rz)[i] for i in range(3))
     R = table1_rotation(rx, ry, rz, *s)
