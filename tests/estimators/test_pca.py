@@ -89,3 +89,31 @@ def test_a_view_without_object_pixels_says_so():
     est = make_estimator("pca", "pvc_tee").estimate_view(SimpleNamespace(index=7, cloud=None))
     assert est.candidates == [] and est.best is None and 0 <= est.time_s < 1.0
     assert est.no_estimate_reason == "frame 7 has no object pixels after segmentation"
+
+
+@pytest.mark.parametrize("flips", ["none", "undetermined", "all"])
+def test_pca_details_and_candidates_per_flip_mode(flips):
+    from scanbot.config import IcpSpec
+
+    info = get_model("pvc_tee")
+    model = model_cloud(info)
+    T = make_T(rpy_to_R(np.radians([5.0, -8.0, 40.0])), np.array([0.5, 0.1, 0.03]))
+    half = model.points[:, 2] > 0.0  # the top half: the scene's axes are decided where the model's are not
+    normals = model.normals[half] @ T[:3, :3].T
+    noise = np.random.default_rng(0).normal(0.0, 0.0002, (half.sum(), 1))  # 0.2 mm along the normals
+    obs = cloud(transform_points(T, model.points[half]) + noise * normals, normals)
+    coarse = make_estimator("pca", "pvc_tee", flips=flips, icp=IcpSpec(enabled=False)).estimate_cloud(obs)
+    d = coarse.details
+    scene_u, model_u = d["scene_axes_undetermined"], d["model_axes_undetermined"]
+    assert all(isinstance(u, bool) for u in scene_u + model_u) and len(scene_u) == len(model_u) == 3
+    either = sum(a or b for a, b in zip(scene_u, model_u, strict=True))
+    assert either != sum(a and b for a, b in zip(scene_u, model_u, strict=True))  # the case tells them apart
+    expected = {"none": 1, "undetermined": 1 + either, "all": 4}[flips]
+    assert len(coarse.candidates) == expected and all(s == 1.0 for _, s in coarse.candidates)
+    np.testing.assert_allclose(d["T_base_obj_coarse"], coarse.candidates[0][0])
+    refined = make_estimator("pca", "pvc_tee", flips=flips).estimate_cloud(obs)
+    r = refined.details
+    assert r["candidates_tried"] == len(refined.candidates) == expected
+    assert r["icp_fitness"] == refined.candidates[0][1] > 0.9
+    assert 0.1 < r["icp_rmse_mm"] < 0.4  # millimetres: the 0.2 mm of noise
+    np.testing.assert_allclose(r["T_base_obj_coarse"], coarse.candidates[0][0])
