@@ -31,9 +31,8 @@ def evaluate_bop_results(run_dir: Path, csv_path: Path, out_dir: Path | None = N
     info = get_model(target["model"])
     obj_ids = {get_model(o["model"]).obj_id: o["model"] for o in scan.meta["objects"]}
     cameras = {int(f["index"]): np.asarray(f["T_base_cam_gt"]) for f in scan.frames}
-    T_base_obj_gt = {
-        int(f["index"]): np.asarray(f["T_base_obj_gt"][_target_index(scan)]) for f in scan.frames
-    }
+    target_index = scan.meta["objects"].index(target)
+    T_base_obj_gt = {int(f["index"]): np.asarray(f["T_base_obj_gt"][target_index]) for f in scan.frames}
     for e in estimates:
         _check(e, Path(csv_path).name, cameras, obj_ids, T_base_obj_gt)
     best: dict[int, BopEstimate] = {}
@@ -86,11 +85,6 @@ def evaluate_bop_results(run_dir: Path, csv_path: Path, out_dir: Path | None = N
     write_json(out_dir / "evaluation.json", payload)
     payload["path"] = str(out_dir / "evaluation.json")
     return payload
-
-
-def _target_index(scan) -> int:
-    ids = [o["instance_id"] for o in scan.meta["objects"]]
-    return ids.index(scan.meta["target_instance_id"])
 
 
 def _median(images: list[dict], key: str) -> float | None:

@@ -23,6 +23,7 @@ from scanbot.bop.results_csv import HEADER, format_row
 from scanbot.calibration import T_tool_cam_for_pipeline, load_handeye
 from scanbot.config import scenario_from_dict
 from scanbot.errors import ScanbotError
+from scanbot.evaluation.surface import ray_cast_hits
 from scanbot.geometry.camera import Intrinsics
 from scanbot.geometry.se3 import inv_T
 from scanbot.io import atomic_path, claim_dir, write_json
@@ -143,10 +144,9 @@ def flat(M: np.ndarray) -> list[float]:
     return [float(x) for x in np.asarray(M).ravel()]
 
 
-def T_cam_obj_mm(T_base_cam: np.ndarray, T_base_obj: np.ndarray) -> tuple[list[float], list[float]]:
-    """BOP's (R, t) of an object in a camera: T_cam_obj = inv(T_base_cam) T_base_obj, t in mm."""
-    T = inv_T(T_base_cam) @ T_base_obj
-    return flat(T[:3, :3]), flat(T[:3, 3] * 1000.0)
+def Rt_mm(T_cam_obj: np.ndarray) -> tuple[list[float], list[float]]:
+    """BOP's (R, t) of an object in a camera, t in mm."""
+    return flat(T_cam_obj[:3, :3]), flat(T_cam_obj[:3, 3] * 1000.0)
 
 
 def write_scene(
@@ -179,9 +179,9 @@ def write_scene(
         gts, infos = [], []
         for gt_id, (obj, T_base_obj) in enumerate(zip(scan.meta["objects"], f["T_base_obj_gt"], strict=True)):
             info = models[obj["model"]]
-            R, t = T_cam_obj_mm(T_base_cam, np.asarray(T_base_obj))
-            gts.append({"cam_R_m2c": R, "cam_t_m2c": t, "obj_id": info.obj_id})
             T_cam_obj = inv_T(T_base_cam) @ np.asarray(T_base_obj)
+            R, t = Rt_mm(T_cam_obj)
+            gts.append({"cam_R_m2c": R, "cam_t_m2c": t, "obj_id": info.obj_id})
             amodal_in_image, px_count_all, bbox_obj = silhouette(meshes[obj["model"]], T_cam_obj, intr)
             visib = instances == obj["instance_id"]
             cv2.imwrite(
@@ -223,8 +223,6 @@ def bbox_of(mask: np.ndarray, offset: tuple[int, int] = (0, 0)) -> list[int]:
 def silhouette(mesh, T_cam_obj: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, int, list[int]]:
     """The object alone, ray cast in the true pose: its mask inside the image, its pixel count and
     bounding box including the part outside the image (as BOP renders a larger image for them)."""
-    from scanbot.evaluation.surface import ray_cast_hits
-
     v_cam = np.asarray(mesh.vertices) @ T_cam_obj[:3, :3].T + T_cam_obj[:3, 3]
     in_front = v_cam[:, 2] > 1e-6
     if not in_front.any():
@@ -257,7 +255,7 @@ def csv_rows(entry: dict | None, scan: ScanRecord, obj_id: int, frames: list[int
     rows = []
     for im_id in frames:
         T_base_cam = np.asarray(scan.frames[im_id]["T_base_cam_gt"])
-        R, t = T_cam_obj_mm(T_base_cam, np.asarray(entry["T_base_obj"]))
+        R, t = Rt_mm(inv_T(T_base_cam) @ np.asarray(entry["T_base_obj"]))
         score = entry.get("score")
         rows.append(
             format_row(
