@@ -57,7 +57,12 @@ def _parser() -> argparse.ArgumentParser:
     rec = sub.add_parser("reconstruct", help="calibrate, scan and fuse the keyframes into one object cloud")
     _scenario_arguments(rec)
     rec.add_argument("--out", type=Path, required=True, help="output directory (reconstruction.ply/.json)")
-    rec.add_argument("--scan", type=Path, default=None, help="an existing scan directory (default: scan now)")
+    scan_help = (
+        "an existing scan: a scanbot scan directory or a BOP scene (DATASET/test/000000); default: scan now"
+    )
+    obj_help = "the target object of a BOP scene (default: its one target in test_targets_bop19.json)"
+    rec.add_argument("--scan", type=Path, default=None, help=scan_help)
+    rec.add_argument("--obj-id", type=int, default=None, help=obj_help)
     rec.add_argument("--handeye", type=Path, default=None, help="a handeye.json (default: calibrate, cached)")
     rec.add_argument("--rerun", **rerun)
     rec.add_argument("--rerun-all-frames", **all_frames)
@@ -68,6 +73,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     _scenario_arguments(run)
     run.add_argument("--out", type=Path, required=True, help="output directory (results.json and the stages)")
+    run.add_argument("--scan", type=Path, default=None, help=scan_help)
+    run.add_argument("--obj-id", type=int, default=None, help=obj_help)
     run.add_argument(
         "--estimators", default=None, help="comma-separated, e.g. pca,ppf (default: the scenario's)"
     )
@@ -93,12 +100,24 @@ def _parser() -> argparse.ArgumentParser:
     )
     cmp.add_argument("--estimators", default=None, help="comma-separated (default: the scenario's)")
     cmp.add_argument("--fusion", default=None, help="comma-separated fusion strategies (default: all)")
+    cmp.add_argument(
+        "--bop-results", type=Path, action="append", default=[], metavar="FILE.csv",
+        help="an external method's BOP19 results on --bop-dataset (repeatable): rows of the summary",
+    )  # fmt: skip
+    cmp.add_argument(
+        "--bop-dataset", type=Path, default=None, help="the `scanbot export-bop` of this experiment"
+    )
     cmp.add_argument("--quiet", action="store_true")
 
-    bop = sub.add_parser("export-bop", help="write a scan or a run as a BOP dataset with BOP19 result CSVs")
-    bop.add_argument("run_dir", type=Path, help="the --out of `scanbot scan` or `scanbot run`")
+    bop = sub.add_parser(
+        "export-bop", help="write a scan, a run (with BOP19 result CSVs) or an experiment as a BOP dataset"
+    )
+    bop.add_argument(
+        "run_dir", type=Path, help="the --out of `scanbot scan`, `scanbot run` or `scanbot compare`"
+    )
     bop.add_argument("--out", type=Path, required=True, help="the BOP dataset's directory")
     bop.add_argument("--dataset", default=None, help="dataset name in the CSV names (default: scanbot)")
+    bop.add_argument("--quiet", action="store_true", help="no progress bar (an experiment's trials)")
 
     ev = sub.add_parser(
         "evaluate", help="score an external method's BOP19 result CSV against a run's ground truth"
@@ -195,6 +214,7 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         scenario,
         args.out,
         scan_dir=args.scan,
+        obj_id=args.obj_id,
         handeye_path=args.handeye,
         rerun_path=args.rerun,
         progress=not args.quiet,
@@ -227,6 +247,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     payload, notes = commands.run(
         scenario,
         args.out,
+        scan_dir=args.scan,
+        obj_id=args.obj_id,
         estimators=names,
         fusion=fusion,
         rerun_path=args.rerun,
@@ -261,6 +283,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         estimators=names,
         progress=not args.quiet,
         fusion=fusion,
+        bop_results=args.bop_results,
+        bop_dataset=args.bop_dataset,
     )
     print(table)
     print(f"-> {args.out / 'summary.csv'}, {args.out / 'table.md'}")
@@ -268,9 +292,14 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_bop(args: argparse.Namespace) -> int:
-    from scanbot.bop.export import export_bop
+    from scanbot.experiments.bop import export_experiment, is_experiment
 
-    summary = export_bop(args.run_dir, args.out, dataset=args.dataset)
+    if is_experiment(args.run_dir):
+        summary = export_experiment(args.run_dir, args.out, dataset=args.dataset, progress=not args.quiet)
+    else:
+        from scanbot.bop.export import export_bop
+
+        summary = export_bop(args.run_dir, args.out, dataset=args.dataset)
     for note in summary.notes:
         print(f"note: {note}")
     print(

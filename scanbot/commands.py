@@ -7,6 +7,9 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
+from scanbot.bop.scene import is_bop_scene, load_bop_scene
 from scanbot.calibration import HandEyeResult, T_tool_cam_for_pipeline, load_handeye, write_handeye
 from scanbot.config import Scenario, to_yaml
 from scanbot.errors import ScanbotError
@@ -26,6 +29,8 @@ from scanbot.viz.blueprint import run_blueprint, scan_blueprint
 from scanbot.viz.rerun_log import RerunLog, optional_recording
 from scanbot.viz.stage_log import log_recorded_scan
 
+# the "calibration" of a BOP scene: none, its frames state their camera poses
+STATED_POSES = {"T_tool_cam": np.eye(4).tolist(), "T_tool_cam_true": np.eye(4).tolist(), "fingerprint": None}
 RUN_ENTRIES = ("calibration", "scan", "reconstruction.json", "reconstruction.ply", "results.json")
 
 
@@ -83,20 +88,22 @@ def reconstruct(
     out_dir: Path,
     *,
     scan_dir: Path | None = None,
+    obj_id: int | None = None,
     handeye_path: Path | None = None,
     rerun_path: Path | None = None,
     progress: bool = True,
     rerun_all_frames: bool = False,
 ) -> tuple[dict, list[str]]:
-    """``scanbot reconstruct``: calibrate (cached), scan (unless given), reconstruct; writes
-    reconstruction.ply/.json. Returns the report and the notes."""
+    """``scanbot reconstruct``: calibrate (cached), scan (unless given: a scanbot scan or a BOP
+    scene, ``obj_id`` its target), reconstruct; writes reconstruction.ply/.json. Returns the
+    report and the notes."""
     out_dir = Path(out_dir)
     claim_dir(out_dir, owned=RUN_ENTRIES, what="reconstruction")
-    check_scenario_models(scenario)
     with optional_recording(rerun_path, "reconstruct", scenario, all_frames=rerun_all_frames) as rlog:
         done = reconstruction_in(
-            scenario, out_dir, scan_dir=scan_dir, handeye_path=handeye_path, rlog=rlog, progress=progress
-        )
+            scenario, out_dir, scan_dir=scan_dir, obj_id=obj_id, handeye_path=handeye_path, rlog=rlog,
+            progress=progress,
+        )  # fmt: skip
         if rlog:
             rlog.rec.send_blueprint(scan_blueprint(done.scan.T_base_obj_gt[:3, 3]))
     return done.result.report, done.notes
@@ -106,6 +113,8 @@ def run(
     scenario: Scenario,
     out_dir: Path,
     *,
+    scan_dir: Path | None = None,
+    obj_id: int | None = None,
     estimators: list[str] | None = None,
     fusion: list[str] | None = None,
     rerun_path: Path | None = None,
@@ -115,6 +124,7 @@ def run(
     """``scanbot run``, the main job: calibration (cached) -> scan -> reconstruction -> every
     estimator, single and multi view, and every fusion strategy; writes results.json. The same
     command again into the same ``out_dir`` reuses what still matches and replaces the rest.
+    With ``scan_dir`` (a scanbot scan or a BOP scene, ``obj_id`` its target) nothing is scanned.
 
     The stages overlap where their data allow it: each frame's image estimates (LINE-2D) run
     while the next frames render, and the keyframes' estimates beside the reconstruction."""
@@ -124,24 +134,32 @@ def run(
     timings = Timings()
     with timings.measure("check_s"):
         claim_dir(out_dir, owned=RUN_ENTRIES, what="run")
-        check_scenario_models(scenario)
+        given = None if scan_dir is None else open_scan(scan_dir, scenario, obj_id=obj_id)
+        check_scan_models(scenario, given)
     setup = EstimationSetup.of(scenario)
     recording = optional_recording(rerun_path, "run", scenario, all_frames=rerun_all_frames)
     with recording as rlog, estimation_pool(setup) as pool:
         with timings.measure("calibration_s"):
-            handeye, source = _handeye(scenario, out_dir, None)
+            handeye, source = _handeye(scenario, out_dir, None, given)
         T_tool_cam = T_tool_cam_for_pipeline(scenario.calibration, handeye)
+        if given is None:
+            intrinsics, model = intrinsics_of(scenario), (scenario.target.model, None)
+            keep = set(keyframe_indices(scenario.trajectory.frames, scenario.trajectory.keyframes))
+        else:
+            intrinsics, model = given.intrinsics, (given.target["model"], given.models_dir)
+            keep = set(given.keyframes)
         views = ViewSource(
-            intrinsics=intrinsics_of(scenario),
+            intrinsics=intrinsics,
             T_tool_cam=T_tool_cam,
             segmentation=scenario.segmentation,
             reconstruction=scenario.reconstruction,
-            keep=set(keyframe_indices(scenario.trajectory.frames, scenario.trajectory.keyframes)),
+            keep=keep,
         )
         estimation = Estimation(
             setup,
-            model_name=scenario.target.model,
-            intrinsics=intrinsics_of(scenario),
+            model_name=model[0],
+            models_dir=model[1],
+            intrinsics=intrinsics,
             views=views,
             pool=pool,
             names=estimators,
@@ -156,8 +174,9 @@ def run(
 
         with timings.measure("scan_s"):
             scan_dir, scan, notes = _scan(
-                scenario, out_dir, None, progress, on_frame=on_frame, rlog=rlog, shown_T_tool_cam=T_tool_cam
-            )
+                scenario, out_dir, scan_dir, progress, on_frame=on_frame, rlog=rlog,
+                shown_T_tool_cam=T_tool_cam, given=given,
+            )  # fmt: skip
         views.load = scan.load_frame
         estimation.submit_scan(scan)  # the rest: keyframe estimates, beside the reconstruction
         with timings.measure("reconstruction_s"):
@@ -179,21 +198,43 @@ def run(
     return payload, notes
 
 
+def open_scan(scan_dir: Path, scenario: Scenario, *, obj_id: int | None = None):
+    """A scan made earlier: scanbot's (scan.json), or a BOP scene directory (its keyframes spread
+    as the scenario's ``trajectory.keyframes`` say)."""
+    if is_bop_scene(scan_dir):
+        return load_bop_scene(scan_dir, keyframes=scenario.trajectory.keyframes, obj_id=obj_id)
+    if obj_id is not None:
+        raise ScanbotError("--obj-id chooses the target of a BOP scene; a scanbot scan names its own target")
+    return load_scan(scan_dir)
+
+
+def check_scan_models(scenario: Scenario, scan) -> None:
+    """The catalogue check: of the scenario's models, or of those of the scan given."""
+    if scan is None:
+        check_scenario_models(scenario)
+    else:
+        check_models([o["model"] for o in scan.meta["objects"]], scan.models_dir)
+
+
 def reconstruction_in(
     scenario: Scenario,
     out_dir: Path,
     *,
     scan_dir: Path | None = None,
+    obj_id: int | None = None,
     handeye_path: Path | None = None,
     rlog: RerunLog | None,
     progress: bool,
 ) -> Reconstructed:
     """The calibration, the scan and the reconstruction of a run directory, each reused when its
-    fingerprint still matches; reconstruction.ply/.json written."""
-    handeye, source = _handeye(scenario, out_dir, handeye_path)
+    fingerprint still matches; reconstruction.ply/.json written. The catalogue check runs
+    first (on the models of the scan given, or of the scenario)."""
+    given = None if scan_dir is None else open_scan(scan_dir, scenario, obj_id=obj_id)
+    check_scan_models(scenario, given)
+    handeye, source = _handeye(scenario, out_dir, handeye_path, given)
     T_tool_cam = T_tool_cam_for_pipeline(scenario.calibration, handeye)
     scan_dir, scan, notes = _scan(
-        scenario, out_dir, scan_dir, progress, rlog=rlog, shown_T_tool_cam=T_tool_cam
+        scenario, out_dir, scan_dir, progress, rlog=rlog, shown_T_tool_cam=T_tool_cam, given=given
     )
     result = _reconstruct(scenario, out_dir, scan, scan_dir, handeye, source, rlog)
     return Reconstructed(scan, result, [f"hand-eye calibration: {source}", *notes, *result.notes])
@@ -212,7 +253,7 @@ def _reconstruct(
         handeye_source=source,
         rlog=rlog,
     )
-    if scan.meta.get("fingerprint") != scenario.scan_fingerprint():
+    if scan.has_robot and scan.meta.get("fingerprint") != scenario.scan_fingerprint():
         result.notes.insert(
             0, f"the scan in {scan_dir} was made with other scan settings than {scenario.name}"
         )
@@ -228,7 +269,11 @@ def _reconstruct(
     return result
 
 
-def _handeye(scenario: Scenario, out_dir: Path, handeye_path: Path | None) -> tuple[dict, str]:
+def _handeye(scenario: Scenario, out_dir: Path, handeye_path: Path | None, scan=None) -> tuple[dict, str]:
+    if scan is not None and not scan.has_robot:
+        if handeye_path is not None:
+            raise ScanbotError("--handeye does not apply to a BOP scene: it states its camera poses")
+        return STATED_POSES, "none: the BOP scene states its camera poses (cam_R_w2c, cam_t_w2c)"
     if handeye_path is not None:
         handeye = load_handeye(handeye_path)
         if handeye is None:
@@ -248,10 +293,16 @@ def _scan(
     on_frame=None,
     rlog: RerunLog | None = None,
     shown_T_tool_cam=None,
+    given=None,
 ) -> tuple[Path, ScanRecord, list[str]]:
-    """The scan to use: the given one, or OUT/scan (reused when it matches, else made). The
-    recording gets the scan either way, its camera hung at ``shown_T_tool_cam``."""
+    """The scan to use: the given one (``given``: already opened), or OUT/scan (reused when it
+    matches, else made). The recording gets the scan either way, its camera hung at
+    ``shown_T_tool_cam``."""
     notes: list[str] = []
+    if given is not None:
+        if rlog:
+            log_recorded_scan(rlog, given, scenario, shown_T_tool_cam)
+        return Path(scan_dir), given, notes
     if scan_dir is None:
         scan_dir = out_dir / "scan"
         existing = read_json(scan_dir / "scan.json")

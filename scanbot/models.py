@@ -2,7 +2,9 @@
 
 BOP stores meshes and every length in millimetres; this module converts to metres at load time, so
 the rest of scanbot sees metres only. An entry may name its mesh with ``file`` (STL, OBJ or PLY,
-relative to the catalogue folder); without it the mesh is ``<name>.ply``.
+relative to the catalogue folder); without it the mesh is ``<name>.ply``. A BOP dataset's models/
+is a catalogue too: its models_info.json is keyed by obj_id, and object N is named obj_NNNNNN
+after its mesh.
 
 The catalogue protects its users: ``check_models`` runs when a command starts, before any work,
 and answers every classic mistake clearly (a mesh or models_info.json in metres, a truncated
@@ -85,7 +87,21 @@ def _read_info(directory: Path) -> tuple[dict, Path]:
         raise ModelError(f"{info_path} is not valid JSON ({exc})") from None
     if not isinstance(raw, dict):
         raise ModelError(f"{info_path} must map model names to BOP entries")
+    if raw and all(isinstance(k, str) and k.isdigit() for k in raw):
+        raw = {bop_model_name(int(k)): _bop_entry(int(k), e) for k, e in raw.items()}
     return raw, info_path
+
+
+def bop_model_name(obj_id: int) -> str:
+    """The name of object ``obj_id`` of a BOP dataset's models/ (its mesh's file name)."""
+    return f"obj_{obj_id:06d}"
+
+
+def _bop_entry(obj_id: int, entry) -> dict:
+    """A BOP dataset's models_info.json is keyed by obj_id, its meshes are obj_NNNNNN.ply."""
+    if not isinstance(entry, dict):
+        return entry  # refused by _parse_entry, naming the entry
+    return {"file": f"{bop_model_name(obj_id)}.ply", **entry, "obj_id": obj_id}
 
 
 def model_names(directory: Path | None = None) -> list[str]:

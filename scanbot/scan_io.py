@@ -60,21 +60,27 @@ def frame_meta(frame: Frame, file_name: str, target_instance_id: int) -> dict:
     }
 
 
+def _joints(values) -> np.ndarray | None:
+    return None if values is None else np.asarray(values)
+
+
 def stored_frame(
     meta: dict, rgb: np.ndarray, depth_units: np.ndarray, mask: np.ndarray, depth_scale_m: float
 ) -> Frame:
     """A frame as a scan holds it: its scan.json entry and its images (depth in PNG units)."""
+    stated = meta.get("T_base_cam_stated")
     return Frame(
         index=meta["index"],
         time_s=meta["time_s"],
         rgb=rgb,
         depth_m=depth_units.astype(np.float32) * np.float32(depth_scale_m),
         mask=mask,
-        joints_rad=np.asarray(meta["joints_rad"]),
-        joints_true_rad=np.asarray(meta["joints_true_rad"]),
+        joints_rad=_joints(meta["joints_rad"]),
+        joints_true_rad=_joints(meta["joints_true_rad"]),
         T_base_cam_gt=np.asarray(meta["T_base_cam_gt"]),
         T_base_obj_gt=[np.asarray(T) for T in meta["T_base_obj_gt"]],
         is_keyframe=meta["keyframe"],
+        T_base_cam_stated=None if stated is None else np.asarray(stated),
     )
 
 
@@ -168,6 +174,17 @@ class ScanMeta:
     @property
     def T_base_obj_gt(self) -> np.ndarray:
         return np.asarray(self.target["T_base_obj_gt"])
+
+    @property
+    def models_dir(self) -> Path | None:
+        """The catalogue of the scan's models: None for scanbot's own (scanbot.models.models_dir())."""
+        return None
+
+    @property
+    def has_robot(self) -> bool:
+        """Whether the frames carry encoder readings (a scanbot scan), or state their camera
+        poses (a BOP scene)."""
+        return self.frames[0].get("joints_rad") is not None
 
 
 @dataclass

@@ -31,8 +31,12 @@ from scanbot.kinematics import ur5
 from scanbot.models import ModelInfo, get_model, load_mesh, models_dir
 from scanbot.scan_io import ScanRecord, load_scan
 
+EXPORT_FORMAT = "scanbot-bop-export/1"
 SCENE_ID = 0
 MIN_VISIB_FRACT = 0.1  # BOP19's targets: instances with at least 10 % of their surface visible
+# scanbot's own fields in scene_camera.json: the true camera pose (world = base, t in mm), so that
+# a scene read back as a scan (scanbot.bop.scene) judges estimates against the scan's own truth
+TRUE_CAMERA_KEYS = ("scanbot_true_cam_R_w2c", "scanbot_true_cam_t_w2c")
 ENTRIES = ("models", "camera.json", "test", "test_targets_bop19.json", "results", "export.json")
 
 
@@ -68,12 +72,7 @@ def export_bop(run_dir: Path, out_dir: Path, *, dataset: str | None = None) -> E
     """``scanbot export-bop``: write ``out_dir`` as one BOP dataset (scene 000000 of split test)."""
     scan_dir, results_path = locate_run(run_dir)
     out_dir = Path(out_dir)
-    dataset = "scanbot" if dataset is None else dataset
-    if not re.fullmatch(r"[A-Za-z0-9]+", dataset):
-        # BOP reads result names {method}_{dataset}-{split}.csv by splitting on '_' and '-'
-        raise BopError(
-            f"--dataset '{dataset}' must be letters and digits only: BOP splits file names on '_' and '-'"
-        )
+    dataset = dataset_name(dataset)
     claim_dir(out_dir, owned=ENTRIES, what="BOP export")
     scan = load_scan(scan_dir)
     models = {o["model"]: get_model(o["model"]) for o in scan.meta["objects"]}
@@ -91,9 +90,20 @@ def export_bop(run_dir: Path, out_dir: Path, *, dataset: str | None = None) -> E
             )
         else:
             summary.notes.append("a scan directory has no estimates: no result CSVs written")
-        write_json(tmp / "export.json", {"format": "scanbot-bop-export/1", "dataset": dataset,
+        write_json(tmp / "export.json", {"format": EXPORT_FORMAT, "dataset": dataset,
                                          "source": str(Path(run_dir).resolve().name)})  # fmt: skip
     return summary
+
+
+def dataset_name(dataset: str | None) -> str:
+    """--dataset, checked (default: scanbot)."""
+    dataset = "scanbot" if dataset is None else dataset
+    if not re.fullmatch(r"[A-Za-z0-9]+", dataset):
+        # BOP reads result names {method}_{dataset}-{split}.csv by splitting on '_' and '-'
+        raise BopError(
+            f"--dataset '{dataset}' must be letters and digits only: BOP splits file names on '_' and '-'"
+        )
+    return dataset
 
 
 def believed_hand_eye(scan: ScanRecord, run_dir: Path, notes: list[str]) -> np.ndarray:
@@ -149,8 +159,30 @@ def Rt_mm(T_cam_obj: np.ndarray) -> tuple[list[float], list[float]]:
     return flat(T_cam_obj[:3, :3]), flat(T_cam_obj[:3, 3] * 1000.0)
 
 
+def scene_images(scan, index: int, scene: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Frame ``index``'s rgb/ and depth/ PNGs written into ``scene``; returns its depth (PNG units)
+    and instance mask. A scan on disk gives its own files (the same bytes); a scan in memory (an
+    experiment's trial) is encoded as a scan on disk would be."""
+    f = scan.frames[index]
+    name = f"{int(f['index']):06d}.png"
+    if scan.path is not None:
+        shutil.copyfile(scan.path / f["rgb"], scene / "rgb" / name)
+        shutil.copyfile(scan.path / f["depth"], scene / "depth" / name)  # the same uint16 values
+        depth = cv2.imread(str(scan.path / f["depth"]), cv2.IMREAD_UNCHANGED)
+        return depth, cv2.imread(str(scan.path / f["mask"]), cv2.IMREAD_UNCHANGED)
+    frame = scan.load_frame(index)
+    depth = np.rint(frame.depth_m / scan.meta["depth_scale_m"]).clip(0, 65535).astype(np.uint16)
+    cv2.imwrite(str(scene / "rgb" / name), frame.rgb[..., ::-1])
+    cv2.imwrite(str(scene / "depth" / name), depth)
+    return depth, frame.mask
+
+
 def write_scene(
-    scene: Path, scan: ScanRecord, models: dict[str, ModelInfo], T_tool_cam: np.ndarray
+    scene: Path,
+    scan: ScanRecord,
+    models: dict[str, ModelInfo],
+    T_tool_cam: np.ndarray,
+    scene_id: int = SCENE_ID,
 ) -> list[dict]:
     """rgb/, depth/, mask/, mask_visib/ and the scene's three JSON files; returns the targets."""
     for sub in ("rgb", "depth", "mask", "mask_visib"):
@@ -161,25 +193,24 @@ def write_scene(
     robot = ur5()
     meshes = {name: load_mesh(info) for name, info in models.items()}
     scene_camera, scene_gt, scene_gt_info, targets = {}, {}, {}, []
-    for f in scan.frames:
+    for index, f in enumerate(scan.frames):
         im_id = int(f["index"])
-        name = f"{im_id:06d}.png"
-        shutil.copyfile(scan.path / f["rgb"], scene / "rgb" / name)
-        shutil.copyfile(scan.path / f["depth"], scene / "depth" / name)  # the same uint16 values
-        depth = cv2.imread(str(scan.path / f["depth"]), cv2.IMREAD_UNCHANGED)
-        instances = cv2.imread(str(scan.path / f["mask"]), cv2.IMREAD_UNCHANGED)
+        depth, instances = scene_images(scan, index, scene)
         T_cam_base_believed = inv_T(robot.fk(np.asarray(f["joints_rad"])) @ T_tool_cam)
+        T_base_cam = np.asarray(f["T_base_cam_gt"])
+        T_cam_base = inv_T(T_base_cam)
         scene_camera[str(im_id)] = {
             "cam_K": K,
             "cam_R_w2c": flat(T_cam_base_believed[:3, :3]),
             "cam_t_w2c": flat(T_cam_base_believed[:3, 3] * 1000.0),
             "depth_scale": scale,
+            TRUE_CAMERA_KEYS[0]: flat(T_cam_base[:3, :3]),
+            TRUE_CAMERA_KEYS[1]: flat(T_cam_base[:3, 3] * 1000.0),
         }
-        T_base_cam = np.asarray(f["T_base_cam_gt"])
         gts, infos = [], []
         for gt_id, (obj, T_base_obj) in enumerate(zip(scan.meta["objects"], f["T_base_obj_gt"], strict=True)):
             info = models[obj["model"]]
-            T_cam_obj = inv_T(T_base_cam) @ np.asarray(T_base_obj)
+            T_cam_obj = T_cam_base @ np.asarray(T_base_obj)
             R, t = Rt_mm(T_cam_obj)
             gts.append({"cam_R_m2c": R, "cam_t_m2c": t, "obj_id": info.obj_id})
             amodal_in_image, px_count_all, bbox_obj = silhouette(meshes[obj["model"]], T_cam_obj, intr)
@@ -204,7 +235,7 @@ def write_scene(
                 obj["instance_id"] == scan.meta["target_instance_id"]
                 and entry["visib_fract"] >= MIN_VISIB_FRACT
             ):
-                targets.append({"im_id": im_id, "inst_count": 1, "obj_id": info.obj_id, "scene_id": SCENE_ID})
+                targets.append({"im_id": im_id, "inst_count": 1, "obj_id": info.obj_id, "scene_id": scene_id})
         scene_gt[str(im_id)] = gts
         scene_gt_info[str(im_id)] = infos
     write_json(scene / "scene_camera.json", scene_camera)

@@ -9,6 +9,7 @@ from scanbot.config import Scenario, scenario_from_dict
 from scanbot.errors import ScanbotError
 from scanbot.estimators import parse_estimator_list
 from scanbot.experiments import report
+from scanbot.experiments.bop import add_external, judge_external, read_external
 from scanbot.experiments.plan import parse_sweep, plan_tasks, prepare_output, safe_label
 from scanbot.experiments.runner import run_tasks
 from scanbot.experiments.statistics import summarize
@@ -28,8 +29,11 @@ def run_compare(
     estimators: list[str] | None = None,
     progress: bool = True,
     fusion: list[str] | None = None,
+    bop_results: list[Path] | None = None,
+    bop_dataset: Path | None = None,
 ) -> tuple[list[dict], str]:
-    """Returns the summary rows and the markdown table."""
+    """Returns the summary rows and the markdown table. ``bop_results``: external methods' BOP19
+    CSVs on ``bop_dataset`` (this experiment's ``export-bop``), added as rows (scanbot.experiments.bop)."""
     if trials < 1:
         raise ScanbotError(f"--trials must be at least 1, got {trials}")
     if workers < 1:
@@ -41,6 +45,12 @@ def run_compare(
     parse_estimator_list(",".join(names))
     parsed = parse_sweep(sweep, scenarios[0]) if sweep else None
     tasks, config = plan_tasks(scenarios, trials, parsed, names, fusion)
+    if bool(bop_results) != (bop_dataset is not None):
+        raise ScanbotError(
+            "--bop-results and --bop-dataset go together: the CSVs, and the `scanbot export-bop` of this "
+            "experiment they were made on"
+        )
+    external = read_external(bop_results, bop_dataset, config, names) if bop_results else {}
     out_dir = Path(out_dir)
     prepare_output(out_dir, config)
     handeyes: dict[str, dict] = {}
@@ -51,6 +61,8 @@ def run_compare(
             handeyes[task["label"]], _ = ensure_handeye(base, path, relative_to=out_dir)
         task["handeye"] = handeyes[task["label"]]
     results = run_tasks(tasks, out_dir, workers=workers, executor=executor, progress=progress)
+    if external:
+        add_external(results, judge_external(external, bop_dataset, tasks), out_dir)
     rows = summarize(results)
     report.write_csv(rows, out_dir / "summary.csv")
     table = report.table_markdown(rows)

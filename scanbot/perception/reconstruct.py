@@ -3,7 +3,7 @@
 Per keyframe: segment the object by colour, smooth the depth with an edge-preserving bilateral
 filter (as KinectFusion does: Newcombe et al., ISMAR 2011; without it the sensor noise, about as
 large as the point spacing, biases ICP by millimetres), back-project with K, place in the base frame with
-FK(encoders) . T_tool_cam; refine with trimmed ICP (target: the accumulated reconstruction,
+FK(encoders) . T_tool_cam (or the pose a BOP scene states); refine with trimmed ICP (target: the accumulated reconstruction,
 source: the new frame); merge, voxel-grid filter and remove statistical outliers. Normals point
 outward: each frame's are turned toward the camera that saw them and carried through the merge.
 """
@@ -25,7 +25,7 @@ from scanbot.kinematics import ur5
 from scanbot.lazy import lazy_module
 from scanbot.perception.icp import trimmed_icp
 from scanbot.perception.segment import segment_object
-from scanbot.sim.scan import Frame
+from scanbot.sim.scan import Frame, believed_T_base_cam
 
 o3d = lazy_module("open3d")  # imported on first use
 
@@ -36,7 +36,7 @@ class FrameStep:
 
     index: int
     points: int
-    T_base_cam_fk: np.ndarray  # FK(encoders) . T_tool_cam
+    T_base_cam_fk: np.ndarray  # believed: FK(encoders) . T_tool_cam, or a BOP scene's stated pose
     T_base_cam_refined: np.ndarray  # after the ICP correction
     icp_rmse_m: float | None
     icp_iterations: int
@@ -80,10 +80,10 @@ def frame_view(
     segmentation: SegmentationSpec,
     kin=None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, o3d.geometry.PointCloud] | None:
-    """One frame's object: (mask, T_base_cam from FK(encoders) . T_tool_cam, raw points in the
+    """One frame's object: (mask, the believed T_base_cam (believed_T_base_cam), raw points in the
     base frame (N, 3), filtered cloud with camera-facing normals), or None when the
     segmentation is empty. The single-view estimators see exactly this cloud."""
-    T_base_cam = (kin or ur5()).fk(frame.joints_rad) @ T_tool_cam
+    T_base_cam = believed_T_base_cam(frame, T_tool_cam, kin)
     return segment_and_backproject(
         frame.rgb, frame.depth_m, T_base_cam, intr=intr, spec=spec, segmentation=segmentation
     )

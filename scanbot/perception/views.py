@@ -1,7 +1,8 @@
 """Views: what one scan frame gives the estimators, computed once and shared by all of them.
 
 A view holds the frame's rgb, depth, intrinsics and the *believed* camera pose T_base_cam
-(FK of the encoder readings composed with the hand-eye transform), and, computed on first use,
+(FK of the encoder readings composed with the hand-eye transform, or the pose a BOP scene
+states), and, computed on first use,
 the segmented object cloud with normals in the base frame: exactly the cloud the reconstruction
 fuses for that frame.
 """
@@ -17,9 +18,8 @@ import numpy as np
 
 from scanbot.config import ReconstructionSpec, SegmentationSpec
 from scanbot.geometry.camera import Intrinsics
-from scanbot.kinematics import ur5
 from scanbot.perception.reconstruct import segment_and_backproject
-from scanbot.sim.scan import Frame
+from scanbot.sim.scan import Frame, believed_T_base_cam
 
 
 @dataclass
@@ -48,7 +48,7 @@ class View:
         self.rgb = frame.rgb
         self.depth_m = frame.depth_m
         self.intrinsics = intrinsics
-        self.T_base_cam = ur5().fk(frame.joints_rad) @ T_tool_cam
+        self.T_base_cam = believed_T_base_cam(frame, T_tool_cam)
         self._segmentation = segmentation
         self._reconstruction = reconstruction
 

@@ -35,6 +35,17 @@ class Frame:
     T_base_cam_gt: np.ndarray
     T_base_obj_gt: list[np.ndarray]  # per object, in scenario order (instance id = index + 1)
     is_keyframe: bool
+    # the camera pose a scan states itself (a BOP scene's cam_R_w2c/cam_t_w2c); None: the robot's
+    # belief, FK(joints_rad) . T_tool_cam (believed_T_base_cam)
+    T_base_cam_stated: np.ndarray | None = None
+
+
+def believed_T_base_cam(frame: Frame, T_tool_cam: np.ndarray, kin=None) -> np.ndarray:
+    """Where the pipeline believes the camera was: the scan's stated pose, else FK of the
+    encoder readings composed with the hand-eye transform."""
+    if frame.T_base_cam_stated is not None:
+        return frame.T_base_cam_stated
+    return (kin or ur5()).fk(frame.joints_rad) @ T_tool_cam
 
 
 def keyframe_indices(n_frames: int, n_keyframes: int) -> list[int]:

@@ -69,6 +69,7 @@ class Estimation:
         setup: EstimationSetup,
         *,
         model_name: str,
+        models_dir=None,
         intrinsics,
         views: ViewSource,
         pool,
@@ -80,7 +81,7 @@ class Estimation:
         self.setup = setup
         self.names = list(setup.estimation.estimators if names is None else names)
         self.fusion = list(setup.estimation.fusion if fusion is None else fusion)
-        self.info = get_model(model_name)
+        self.info = get_model(model_name, models_dir)
         self.model = model_cloud(self.info, setup.estimation.model_spacing_m)
         self.views = views
         self.pool = pool
@@ -184,6 +185,7 @@ def estimate_all(
         estimation = Estimation(
             setup,
             model_name=scan.target["model"],
+            models_dir=scan.models_dir,
             intrinsics=scan.intrinsics,
             views=views,
             pool=pool,

@@ -101,7 +101,7 @@ def reconstruction_report(
     rec: Reconstruction, frames: dict[int, Frame], scan, *, T_tool_cam: np.ndarray
 ) -> dict:
     """Ground-truth figures of a reconstruction (metres in, mm / deg out)."""
-    mesh = load_mesh(get_model(scan.target["model"]))
+    mesh = load_mesh(get_model(scan.target["model"], scan.models_dir))
     T_base_obj = scan.T_base_obj_gt
     target_id = scan.target["instance_id"]
     dist = surface_distance_m(mesh, T_base_obj, rec.points_base)

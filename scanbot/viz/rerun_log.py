@@ -121,11 +121,13 @@ class RerunLog:
         self._revolute = [joints[name] for name in JOINT_NAMES]
 
     def log_camera_model(
-        self, intr: Intrinsics, T_tool_cam: np.ndarray, object_names: dict[int, str]
+        self, intr: Intrinsics, T_tool_cam: np.ndarray | None, object_names: dict[int, str]
     ) -> None:
-        """The believed camera (on tool0 at T_tool_cam) and the true one, as pinhole frustums, and
-        the annotation contexts of the masks: object names, a transparent background."""
-        self.log("world/camera", transform(T_tool_cam, "tool0", "camera"), static=True)
+        """The believed camera (on tool0 at T_tool_cam; None: placed per frame at the pose the
+        scan states) and the true one, as pinhole frustums, and the annotation contexts of the
+        masks: object names, a transparent background."""
+        if T_tool_cam is not None:
+            self.log("world/camera", transform(T_tool_cam, "tool0", "camera"), static=True)
         for name, color in (("camera", BELIEVED_COLOR), ("camera_gt", TRUE_COLOR)):
             self.log(
                 f"world/{name}/image",
@@ -186,12 +188,16 @@ class RerunLog:
     # -- the scan, per frame -------------------------------------------------------------------
 
     def log_scan_frame(self, frame, *, keyframe: bool) -> None:
-        """One frame: the robot at its encoder readings, the true camera, the RGB image, and on
-        keyframes (every frame with ``all_frames``) the depth and the ground-truth mask."""
+        """One frame: the robot at its encoder readings (or the camera at the pose the scan
+        states), the true camera, the RGB image, and on keyframes (every frame with
+        ``all_frames``) the depth and the ground-truth mask."""
         self.at(frame.index)
         self.rec.set_time("scan_time", duration=frame.time_s)
-        for joint, q in zip(self._revolute, frame.joints_rad, strict=True):
-            self.log("world/robot/joint_transforms", joint.compute_transform(float(q), clamp=False))
+        if frame.T_base_cam_stated is not None:  # no robot: the camera where the scan says
+            self.log("world/camera", transform(frame.T_base_cam_stated, BASE_FRAME, "camera"))
+        else:
+            for joint, q in zip(self._revolute, frame.joints_rad, strict=True):
+                self.log("world/robot/joint_transforms", joint.compute_transform(float(q), clamp=False))
         self.log("world/camera_gt", transform(frame.T_base_cam_gt, BASE_FRAME, "camera_gt"))
         self.log(f"{IMAGE}/rgb", rr.Image(frame.rgb).compress(jpeg_quality=90))
         if keyframe or self.all_frames:

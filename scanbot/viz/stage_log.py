@@ -11,31 +11,45 @@ from scanbot.viz.rerun_log import RerunLog
 
 
 def log_scene(
-    rlog: RerunLog, *, intrinsics, T_tool_cam: np.ndarray, objects: list[dict], table_spec, colors
+    rlog: RerunLog,
+    *,
+    intrinsics,
+    T_tool_cam: np.ndarray | None,
+    objects: list[dict],
+    table_spec,
+    colors,
+    models_dir=None,
 ) -> None:
     """The robot, the camera model (hung at the hand-eye transform ``T_tool_cam`` the recording
     shows as believed), the table and the objects at their true poses. ``objects``: scan.json's
-    entries (model, instance_id, T_base_obj_gt); ``colors``: an RGB per object."""
-    rlog.log_robot()
+    entries (model, instance_id, T_base_obj_gt); ``colors``: an RGB per object. Without
+    ``T_tool_cam`` (a BOP scene: no robot, no table) the camera is placed per frame at the pose
+    the scene states."""
+    if T_tool_cam is not None:
+        rlog.log_robot()
+        rlog.log_table(table_spec.center_xy_m, table_spec.size_xy_m, TABLE_THICKNESS_M)
     rlog.log_camera_model(intrinsics, T_tool_cam, {o["instance_id"]: o["model"] for o in objects})
-    rlog.log_table(table_spec.center_xy_m, table_spec.size_xy_m, TABLE_THICKNESS_M)
     for o, rgb in zip(objects, colors, strict=True):
-        info = get_model(o["model"])
+        info = get_model(o["model"], models_dir)
         rlog.log_object(o["instance_id"], info.name, load_mesh(info), np.asarray(o["T_base_obj_gt"]), rgb)
 
 
 def log_recorded_scan(rlog: RerunLog, scan, scenario, T_tool_cam: np.ndarray) -> None:
-    """A scan made earlier (on disk): its scene and every frame, as if it were captured now."""
+    """A scan made earlier (on disk: scanbot's or a BOP scene): its scene and every frame, as if
+    it were captured now."""
+    objects = scan.meta["objects"]
+    own = scan.has_robot  # a BOP scene's objects are not the scenario's
     log_scene(
         rlog,
         intrinsics=scan.intrinsics,
-        T_tool_cam=T_tool_cam,
-        objects=scan.meta["objects"],
+        T_tool_cam=T_tool_cam if own else None,
+        objects=objects,
         table_spec=scenario.table,
         colors=[
-            scenario.objects[k].rgb if k < len(scenario.objects) else (0.88, 0.88, 0.85)
-            for k in range(len(scan.meta["objects"]))
+            scenario.objects[k].rgb if own and k < len(scenario.objects) else (0.88, 0.88, 0.85)
+            for k in range(len(objects))
         ],
+        models_dir=scan.models_dir,
     )
     for i in range(len(scan.frames)):
         frame = scan.load_frame(i)
