@@ -59,17 +59,26 @@ def model_cloud(info: ModelInfo, spacing_m: float = 0.0015) -> ModelCloud:
 @dataclass
 class Estimate:
     """Candidates (T_base_obj, score in [0, 1]), best first; empty with ``no_estimate_reason``
-    otherwise. ``details`` go into results.json; ``trace`` only into the recording."""
+    otherwise. ``details`` go into results.json; ``trace`` only into the recording. ``coarse``:
+    each candidate's pose before ICP refined it (empty: the candidates are not refined)."""
 
     candidates: list[tuple[np.ndarray, float]]
     time_s: float = 0.0
     no_estimate_reason: str | None = None
     details: dict = field(default_factory=dict)
     trace: dict = field(default_factory=dict)
+    coarse: list[np.ndarray] = field(default_factory=list)
 
     @property
     def best(self) -> np.ndarray | None:
         return self.candidates[0][0] if self.candidates else None
+
+    @property
+    def coarse_candidates(self) -> list[tuple[np.ndarray, float]]:
+        """The candidates as they were before ICP, with their scores."""
+        if not self.coarse:
+            return self.candidates
+        return [(T, s) for T, (_, s) in zip(self.coarse, self.candidates, strict=True)]
 
 
 @dataclass(frozen=True)

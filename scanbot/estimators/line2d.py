@@ -111,7 +111,10 @@ class Line2DEstimator(Estimator):
             refined = select_and_polish(
                 [T for T, _ in candidates], cloud.points_base, cloud.normals_base, self.model, spec.icp
             )
-            candidates = [(T, s) for (T, _, _), (_, s) in zip(refined, candidates, strict=False)]
+            # the similarities stay in rank order: the best fit after ICP gets the top one
+            candidates = [(r.T_base_obj, s) for r, (_, s) in zip(refined, candidates, strict=False)]
+            coarse = [r.T_base_obj_coarse for r in refined]
+            return Estimate(candidates, time.perf_counter() - t0, trace=trace, coarse=coarse)
         return Estimate(candidates, time.perf_counter() - t0, trace=trace)
 
     def entry_extras(self) -> dict:

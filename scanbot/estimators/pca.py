@@ -109,6 +109,12 @@ class PCAEstimator(Estimator):
             return Estimate([(T, 1.0) for T in coarse], details=details)
         refined = select_and_polish(coarse, cloud.points_base, cloud.normals_base, model, spec.icp)
         details.update(
-            icp_fitness=refined[0][1], icp_rmse_mm=refined[0][2] * 1000, candidates_tried=len(refined)
+            icp_fitness=refined[0].fitness,
+            icp_rmse_mm=refined[0].rmse_m * 1000,
+            candidates_tried=len(refined),
         )
-        return Estimate([(T, f) for T, f, _ in refined], details=details)
+        return Estimate(
+            [(r.T_base_obj, r.fitness) for r in refined],
+            details=details,
+            coarse=[r.T_base_obj_coarse for r in refined],
+        )

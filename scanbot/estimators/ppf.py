@@ -297,6 +297,10 @@ class PPFEstimator(Estimator):
         refined = select_and_polish(
             [T for T, _ in best], cloud.points_base, cloud.normals_base, model, spec.icp
         )
-        details["icp_fitness"] = refined[0][1]
-        details["icp_rmse_mm"] = refined[0][2] * 1000
-        return Estimate([(T, f) for T, f, _ in refined], details=details)
+        details["icp_fitness"] = refined[0].fitness
+        details["icp_rmse_mm"] = refined[0].rmse_m * 1000
+        return Estimate(
+            [(r.T_base_obj, r.fitness) for r in refined],
+            details=details,
+            coarse=[r.T_base_obj_coarse for r in refined],
+        )

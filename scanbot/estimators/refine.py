@@ -11,6 +11,8 @@ solve, so one ICP costs a few milliseconds.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -109,6 +111,15 @@ def refine_pose(
     return inv_T(T), float(fitness), rmse
 
 
+class Refined(NamedTuple):
+    """A candidate after ICP, with the coarse pose it started from."""
+
+    T_base_obj: np.ndarray
+    fitness: float
+    rmse_m: float
+    T_base_obj_coarse: np.ndarray
+
+
 def select_and_polish(
     candidates: list[np.ndarray],
     points_base: np.ndarray,
@@ -117,32 +128,35 @@ def select_and_polish(
     icp: IcpSpec,
     *,
     good_fitness: float | None = None,
-) -> list[tuple[np.ndarray, float, float]]:
+) -> list[Refined]:
     """Refine each candidate with a quick coarse-to-fine ICP on ``icp.quick_points`` points, rank
     them by fitness (then residual), and polish the winner with a fine ICP on up to
     ``icp.fine_points``. With ``good_fitness``, stop trying candidates once one fits that well.
-    Returns (T_base_obj, fitness, rmse_m) per candidate, best first."""
+    Returns the refined candidates, best first."""
     d = model.info.diameter_m
     common = {"inlier_ratio": icp.inlier_ratio, "max_normal_angle_deg": icp.max_normal_angle_deg}
     quick = []
     for T in candidates:
         quick.append(
-            refine_pose(
+            Refined(
+                *refine_pose(
+                    T,
+                    points_base,
+                    normals_base,
+                    model,
+                    max_correspondence_m=tuple(f * d for f in icp.coarse_fractions),
+                    max_points=icp.quick_points,
+                    iterations=icp.quick_iterations,
+                    **common,
+                ),
                 T,
-                points_base,
-                normals_base,
-                model,
-                max_correspondence_m=tuple(f * d for f in icp.coarse_fractions),
-                max_points=icp.quick_points,
-                iterations=icp.quick_iterations,
-                **common,
             )
         )
-        if good_fitness is not None and quick[-1][1] >= good_fitness:
+        if good_fitness is not None and quick[-1].fitness >= good_fitness:
             break
-    quick.sort(key=lambda r: (-round(r[1], 3), r[2]))
+    quick.sort(key=lambda r: (-round(r.fitness, 3), r.rmse_m))
     best = refine_pose(
-        quick[0][0],
+        quick[0].T_base_obj,
         points_base,
         normals_base,
         model,
@@ -151,4 +165,4 @@ def select_and_polish(
         iterations=icp.fine_iterations,
         **common,
     )
-    return [best, *quick[1:]]
+    return [Refined(*best, quick[0].T_base_obj_coarse), *quick[1:]]

@@ -22,7 +22,7 @@ CSV_COLUMNS = (
     "deviation_position_m", "deviation_rotation", "rot_err_deg_median", "rot_err_deg_p95",
     "trans_err_mm_median", "trans_err_mm_p95", "add_s_mm_median", "success_rate", "ar_mssd", "ar_mspd",
     "time_s_median",
-    "converged_after_frames_median",
+    "converged_after_frames_median", "coarse_rot_err_deg_median", "coarse_trans_err_mm_median",
 )  # fmt: skip
 
 
@@ -89,6 +89,8 @@ def table_markdown(rows: list[dict]) -> str:
             ("ar_mssd", "AR_MSSD (BOP, 0.05-0.5 d)", ".2f"),
             ("ar_mspd", "AR_MSPD (BOP, 5-50 px x w/640)", ".2f"),
             ("time_s_median", "run time median (s)", ".3f"),
+            ("coarse_rot_err_deg_median", "before ICP: rotation error median (deg)", ".2f"),
+            ("coarse_trans_err_mm_median", "before ICP: translation error median (mm)", ".2f"),
         ):
             out.append(f"| {label} | " + " | ".join(_cell(rows, v, e, key, fmt) for e in estimators) + " |")
         fused = [
@@ -100,14 +102,15 @@ def table_markdown(rows: list[dict]) -> str:
             out.append("\nFusion strategies over the per-view estimates (ground truth):\n")
             out.append(
                 "| estimator + strategy | rotation median (deg) | translation median (mm) | success rate "
-                "| AR_MSSD | AR_MSPD | time median (s) |"
+                "| AR_MSSD | AR_MSPD | time median (s) | before ICP: rotation / translation median |"
             )
-            out.append("|---|---|---|---|---|---|---|")
+            out.append("|---|---|---|---|---|---|---|---|")
             for r in fused:
                 out.append(
                     f"| {r['estimator'].upper()} + {r['mode'].split(':', 1)[1]} | {r['rot_err_deg_median']:.2f} | "
                     f"{r['trans_err_mm_median']:.2f} | {r['success_rate']:.2f} | {_fmt(r.get('ar_mssd'))} | "
-                    f"{_fmt(r.get('ar_mspd'))} | {r['time_s_median']:.3f} |"
+                    f"{_fmt(r.get('ar_mspd'))} | {r['time_s_median']:.3f} | "
+                    f"{_fmt(r.get('coarse_rot_err_deg_median'))} deg / {_fmt(r.get('coarse_trans_err_mm_median'))} mm |"
                 )
         out.append("")
     return "\n".join(out)

@@ -33,6 +33,7 @@ ENTRY_KEYS = (
     "success",
     "time_s",
     "no_estimate_reason",
+    "coarse",
 )
 
 

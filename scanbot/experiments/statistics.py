@@ -67,6 +67,12 @@ def summarize(results: list[dict]) -> list[dict]:
                 else None,
                 time_s_median=float(np.median([e["time_s"] for e in ok])),
                 converged_after_frames_median=_median_or_none([e.get("converged_after_frames") for e in ok]),
+                coarse_rot_err_deg_median=_median_or_none(
+                    [(e.get("coarse") or {}).get("rot_err_deg") for e in ok]
+                ),
+                coarse_trans_err_mm_median=_median_or_none(
+                    [(e.get("coarse") or {}).get("trans_err_mm") for e in ok]
+                ),
                 _position_deviations=dev["position_deviations_m"],
                 _rotation_deviations=dev["rotation_deviations"],
             )

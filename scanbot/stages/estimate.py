@@ -21,7 +21,7 @@ from scanbot.fusion import STRATEGIES, FusionResult, ViewEstimates
 from scanbot.models import get_model, load_mesh
 from scanbot.perception.views import ViewSource
 from scanbot.stages.reconstruct import ReconstructionResult
-from scanbot.stages.results import RESULTS_FORMAT, Truth, entry
+from scanbot.stages.results import RESULTS_FORMAT, Truth, coarse_errors, entry
 from scanbot.timing import Timings
 from scanbot.viz.rerun_log import RerunLog
 from scanbot.viz.run_log import log_estimation
@@ -236,6 +236,11 @@ def _submit_entries(
         )
         for i, (est, time_s, T_base_cam) in seen.items()
     ]
+    # the same views with every candidate as it was before ICP: each strategy runs on them too,
+    # for the entry's coarse errors (no ICP anywhere: the fusion's own pose is its coarse one)
+    coarse_views = None
+    if any(est.coarse for est in per_view.values()):
+        coarse_views = [_before_icp(v, per_view[v.index], top) for v in view_estimates]
     single_index = setup.estimation.single_frame
     if single_index is None:
         single_index = indices[len(indices) // 2]
@@ -257,7 +262,9 @@ def _submit_entries(
     )
     single_job = pool.submit(single_entry)
     multi_job = pool.submit(multi_entry) if estimator.multi_view == "reconstruction" else None
-    fusion_jobs = {s: pool.submit(fuse_traced, s, view_estimates, setup, truth) for s in strategies}
+    fusion_jobs = {
+        s: pool.submit(fuse_traced, s, view_estimates, setup, truth, coarse_views) for s in strategies
+    }
 
     def collect() -> tuple[dict, dict]:
         traced = {s: job.result() for s, job in fusion_jobs.items()}
@@ -277,23 +284,40 @@ def _submit_entries(
     return collect
 
 
+def _before_icp(view: ViewEstimates, estimate: Estimate, top: int) -> ViewEstimates:
+    """A view's estimates as they were before ICP, with the same scores."""
+    poses = [T for T, _ in estimate.coarse_candidates[:top]]
+    candidates = [(T, s) for T, (_, s) in zip(poses, view.candidates, strict=True)]
+    return ViewEstimates(view.index, view.time_s, view.T_base_cam, candidates)
+
+
 def fuse(strategy: str, views: list[ViewEstimates], setup: EstimationSetup, truth: Truth) -> dict:
     """One fusion strategy over the per-view estimates, as a results.json entry."""
     return fuse_traced(strategy, views, setup, truth)[0]
 
 
 def fuse_traced(
-    strategy: str, views: list[ViewEstimates], setup: EstimationSetup, truth: Truth
+    strategy: str,
+    views: list[ViewEstimates],
+    setup: EstimationSetup,
+    truth: Truth,
+    coarse_views: list[ViewEstimates] | None = None,
 ) -> tuple[dict, FusionResult]:
-    """``fuse``, and the strategy's own result (inliers, trace) for the recording."""
+    """``fuse``, and the strategy's own result (inliers, trace) for the recording. With
+    ``coarse_views`` (the views' candidates before ICP), the entry's coarse errors are those of
+    the strategy over them."""
+
+    def run(over: list[ViewEstimates]) -> FusionResult:
+        return STRATEGIES[strategy](setup.fusion[strategy]).fuse(
+            over,
+            symmetries=truth.symmetries,
+            diameter_m=truth.model.info.diameter_m,
+            centre_obj=truth.model.info.centre_m,
+            seed=setup.seed,
+        )
+
     t0 = time.perf_counter()
-    result: FusionResult = STRATEGIES[strategy](setup.fusion[strategy]).fuse(
-        views,
-        symmetries=truth.symmetries,
-        diameter_m=truth.model.info.diameter_m,
-        centre_obj=truth.model.info.centre_m,
-        seed=setup.seed,
-    )
+    result = run(views)
     est = Estimate(
         [] if result.T_base_obj is None else [(result.T_base_obj, result.confidence)],
         time.perf_counter() - t0,
@@ -301,6 +325,8 @@ def fuse_traced(
         details=result.details,
     )
     out = entry(est, truth, frames=[], points=0)
+    if coarse_views is not None:
+        out["coarse"] = coarse_errors(run(coarse_views).T_base_obj, truth)
     out["views"] = len(views)
     out["views_with_estimates"] = sum(1 for v in views if v.candidates)
     return out, result

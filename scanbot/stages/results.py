@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scanbot.estimators import Estimate, ModelCloud
-from scanbot.evaluation.metrics import pose_errors
+from scanbot.evaluation.metrics import pose_errors, symmetric_rt_errors
 from scanbot.geometry.se3 import inv_T
 
 RESULTS_FORMAT = "scanbot-results/1"
@@ -62,6 +62,7 @@ def entry(
     }
     if estimate.best is None:
         out.update(NO_ERRORS, no_estimate_reason=estimate.no_estimate_reason)
+        out["coarse"] = coarse_errors(None, truth)
     else:
         out["T_base_obj"] = estimate.best.tolist()
         out["score"] = estimate.candidates[0][1]
@@ -77,15 +78,25 @@ def entry(
         )
         out.update(errors.to_dict())
         out["mspd_frame"] = camera
+        out["coarse"] = coarse_errors(estimate.coarse_candidates[0][0], truth)
     out["details"] = estimate.details
     return out
+
+
+def coarse_errors(T_base_obj_coarse: np.ndarray | None, truth: Truth) -> dict:
+    """The errors of the pose before ICP (the symmetry-aware rotation and translation errors of
+    the entry itself), so that estimators can be compared before ICP takes them to one minimum."""
+    if T_base_obj_coarse is None:
+        return {"rot_err_deg": None, "trans_err_mm": None}
+    rot_rad, trans_m = symmetric_rt_errors(T_base_obj_coarse, truth.T_base_obj, truth.symmetries)
+    return {"rot_err_deg": float(np.degrees(rot_rad)), "trans_err_mm": float(trans_m * 1000)}
 
 
 def results_table(payload: dict) -> str:
     """The printed summary: one row per estimator and mode, fusion strategies as +name."""
     head = (
         f"{'estimator':<10}{'mode':<8}{'rot err deg':>12}{'trans err mm':>14}{'ADD-S mm':>10}"
-        f"{'success':>9}{'time ms':>9}"
+        f"{'success':>9}{'time ms':>9}{'coarse deg':>12}{'coarse mm':>11}"
     )
     rows = [head, "-" * len(head)]
     for name, modes in payload["estimators"].items():
@@ -95,8 +106,14 @@ def results_table(payload: dict) -> str:
             if r["T_base_obj"] is None:
                 rows.append(f"{name:<10}{mode:<8}  no estimate: {r['no_estimate_reason']}")
                 continue
+            coarse = r.get("coarse") or {}
             rows.append(
                 f"{name:<10}{mode:<8}{r['rot_err_deg']:>12.3f}{r['trans_err_mm']:>14.3f}{r['add_s_mm']:>10.3f}"
                 f"{'yes' if r['success'] else 'no':>9}{r['time_s'] * 1000:>9.1f}"
+                f"{_number(coarse.get('rot_err_deg'), 12)}{_number(coarse.get('trans_err_mm'), 11)}"
             )
     return "\n".join(rows)
+
+
+def _number(value: float | None, width: int) -> str:
+    return f"{'-':>{width}}" if value is None else f"{value:>{width}.3f}"

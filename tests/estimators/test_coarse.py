@@ -46,3 +46,27 @@ def test_ppf_vote_of_a_full_cloud_is_right_before_icp(name):
     err = errors(est.best, T_TRUE, info)
     assert err.rot_err_deg < 360 / spec.alpha_bins / 4, err
     assert err.trans_err_mm < spec.sampling_fraction * info.diameter_m * 1000 / 2, err
+
+
+@pytest.mark.parametrize("name", ["pca", "ppf"])
+def test_with_icp_each_candidate_keeps_the_pose_it_started_from(name):
+    # ICP starts from the estimator's own candidates: each refined candidate's coarse pose is one
+    # of the no-ICP candidates, bit for bit, and ICP brings the winner closer than it started
+    info, obs = observed("pvc_tee")
+    raw = make_estimator(name, "pvc_tee", icp=NO_ICP).estimate_cloud(obs)
+    est = make_estimator(name, "pvc_tee").estimate_cloud(obs)
+    assert len(est.coarse) == len(est.candidates)
+    starts = [T for T, _ in raw.candidates]
+    for T in est.coarse:
+        assert any(np.array_equal(T, S) for S in starts)
+    assert [T for T, _ in est.coarse_candidates] == est.coarse
+    assert [s for _, s in est.coarse_candidates] == [s for _, s in est.candidates]
+    before, after = errors(est.coarse[0], T_TRUE, info), errors(est.best, T_TRUE, info)
+    assert after.rot_err_deg < 0.2 and after.trans_err_mm < 0.2, after
+    assert after.trans_err_mm < before.trans_err_mm or after.rot_err_deg < before.rot_err_deg
+
+
+def test_without_icp_the_candidates_are_their_own_coarse_poses():
+    _, obs = observed("pvc_tee")
+    est = make_estimator("ppf", "pvc_tee", icp=NO_ICP).estimate_cloud(obs)
+    assert est.coarse == [] and est.coarse_candidates == est.candidates
