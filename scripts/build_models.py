@@ -1,4 +1,5 @@
-"""Generate the four textureless test objects (shaped like the paper's Fig. 5) and models_info.json.
+"""Generate the test objects and models_info.json: the paper's four PVC parts (shaped like its
+Fig. 5) and four shapes that are hard for other reasons (carton, can, profile, freeform).
 
     python scripts/build_models.py [--out models]
 
@@ -78,6 +79,58 @@ def pvc_junction_box() -> mf.Manifold:
     return shell + lid + hubs - bores
 
 
+def carton() -> mf.Manifold:
+    """A closed carton with nearly equal sides (70 x 66 x 62 mm): its principal axes are nearly
+    degenerate, so PCA's axes swap under noise or a partial view."""
+    return box((70.0, 66.0, 62.0), (0, 0, 0))
+
+
+CAN_R = 33.0
+
+
+def can() -> mf.Manifold:
+    """A drinks can (66 mm across, 100 mm tall), necked in more at the top than at the bottom,
+    with a 1 mm soldered seam down its side: symmetric about its axis but for the seam."""
+    body = mf.Manifold.cylinder(86.0, CAN_R, CAN_R, 128).translate([0, 0, -44.0])
+    top = mf.Manifold.cylinder(8.0, CAN_R, 29.0, 128).translate([0, 0, 42.0])
+    bottom = mf.Manifold.cylinder(6.0, 30.5, CAN_R, 128).translate([0, 0, -50.0])
+    seam = box((1.6, 4.0, 80.0), (CAN_R + 0.2, 0.0, -2.0))  # out to r = 34 mm
+    return body + top + bottom + seam
+
+
+def profile() -> mf.Manifold:
+    """A 40 x 40 mm T-slot aluminium extrusion, 160 mm long (along x): a slot on each face (8.2 mm
+    opening, 16 mm wide inside), a 6.8 mm centre bore. Its section is constant, so ICP is
+    unconstrained along x but for the two end faces."""
+    length = 160.0
+    solid = box((length, 40.0, 40.0), (0, 0, 0))
+    slot = box((length + 2, 8.2, 4.4), (0, 0, 20.0 - 2.1)) + box(
+        (length + 2, 16.0, 7.6), (0, 0, 20.0 - 4.3 - 3.8)
+    )
+    for angle in (0.0, 90.0, 180.0, 270.0):
+        solid -= slot.rotate([angle, 0.0, 0.0])
+    return solid - cylinder_x(3.4, -length / 2 - 1, length / 2 + 1)
+
+
+def freeform() -> mf.Manifold:
+    """A smooth pebble-like casting (about 96 x 74 x 52 mm) with no symmetry: an ellipsoid whose
+    radius is modulated by a few low-frequency waves of incommensurate phase."""
+
+    def bump(p):
+        x, y, z = p
+        n = np.sqrt(x * x + y * y + z * z)
+        u, v, w = x / n, y / n, z / n
+        r = (
+            1.0
+            + 0.10 * np.sin(2.0 * u + 0.7) * np.cos(1.5 * v - 0.4)
+            + 0.07 * np.sin(3.0 * w + 2.0 * u + 1.1)
+        )
+        r += 0.05 * np.cos(2.5 * v + 1.7 * w - 0.3)
+        return (46.0 * u * r, 36.0 * v * r, 25.0 * w * r)
+
+    return mf.Manifold.sphere(1.0, 96).warp(bump)
+
+
 def rot_about_axis_mm(axis: np.ndarray, angle_rad: float) -> np.ndarray:
     axis = axis / np.linalg.norm(axis)
     R = trimesh.transformations.rotation_matrix(angle_rad, axis)
@@ -90,12 +143,35 @@ OBJECTS = {
     "pvc_tee": (2, pvc_tee, [((0.0, 1.0, 0.0), np.pi)]),
     "pvc_valve": (3, pvc_valve, []),
     "pvc_junction_box": (4, pvc_junction_box, []),
+    "carton": (5, carton, [((1.0, 0.0, 0.0), np.pi), ((0.0, 1.0, 0.0), np.pi), ((0.0, 0.0, 1.0), np.pi)]),
+    "can": (6, can, []),
+    "profile": (
+        7,
+        profile,
+        [((1.0, 0.0, 0.0), k * np.pi / 2) for k in (1, 2, 3)]
+        + [
+            ((0.0, 1.0, 0.0), np.pi),
+            ((0.0, 0.0, 1.0), np.pi),
+            ((0.0, 1.0, 1.0), np.pi),
+            ((0.0, 1.0, -1.0), np.pi),
+        ],
+    ),
+    "freeform": (8, freeform, []),
 }
+# continuous symmetries (axis, a point on it in the builder's frame, mm) and how far the mesh may depart from them: the can's
+# seam (1 mm) is declared away, as BOP declares small details away (docs/models.md)
+MAX_EDGE_MM = {"profile": 40.0}
+CONTINUOUS = {"can": ([((0.0, 0.0, 1.0), (0.0, 0.0, 0.0))], 1.1)}
 
 
-def to_trimesh(solid: mf.Manifold) -> trimesh.Trimesh:
+def to_trimesh(solid: mf.Manifold, max_edge_mm: float | None = None) -> trimesh.Trimesh:
     m = solid.to_mesh()
     mesh = trimesh.Trimesh(np.asarray(m.vert_properties)[:, :3], np.asarray(m.tri_verts), process=True)
+    if max_edge_mm is not None:
+        # Open3D's distance queries (surface metrics, symmetry checks) lose ~0.1 mm on slivers
+        # 160 mm long and 0.3 mm wide (the profile's bore): split the long edges
+        v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=max_edge_mm)
+        mesh = trimesh.Trimesh(v, f, process=True)
     lo, hi = mesh.bounds
     mesh.apply_translation(-(lo + hi) / 2.0)  # BOP: origin at the bounding-box centre
     return mesh
@@ -107,8 +183,9 @@ def diameter_mm(mesh: trimesh.Trimesh) -> float:
     return float(np.sqrt(d2.max()))
 
 
-def check_symmetry(mesh: trimesh.Trimesh, T: np.ndarray, name: str) -> None:
-    """A declared symmetry must map the surface onto itself (within 0.05 mm)."""
+def check_symmetry(mesh: trimesh.Trimesh, T: np.ndarray, name: str, tolerance_mm: float = 0.05) -> None:
+    """A declared symmetry must map the surface onto itself (within 0.05 mm, or the tolerance a
+    declared near-symmetry allows)."""
     pts = trimesh.sample.sample_surface_even(mesh, 3000, seed=0)[0]
     moved = pts @ T[:3, :3].T + T[:3, 3]
     scene = o3d.t.geometry.RaycastingScene()
@@ -117,7 +194,7 @@ def check_symmetry(mesh: trimesh.Trimesh, T: np.ndarray, name: str) -> None:
         o3d.core.Tensor(mesh.faces, dtype=o3d.core.uint32),
     )
     dist = scene.compute_distance(o3d.core.Tensor(moved, dtype=o3d.core.float32)).numpy()
-    if dist.max() > 0.05:
+    if dist.max() > tolerance_mm:
         raise SystemExit(f"{name}: declared symmetry does not hold (max {dist.max():.3f} mm)")
 
 
@@ -128,13 +205,24 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     info = {}
     for name, (obj_id, build, symmetries) in OBJECTS.items():
-        mesh = to_trimesh(build())
+        solid = build()
+        mesh = to_trimesh(solid, MAX_EDGE_MM.get(name))
+        box_mm = np.asarray(solid.bounding_box(), float)
+        shift = -(box_mm[:3] + box_mm[3:]) / 2  # to_trimesh's centring: axes move with the mesh
+
         lo, hi = mesh.bounds
         sym = []
         for axis, angle in symmetries:
             T = rot_about_axis_mm(np.asarray(axis), angle)
             check_symmetry(mesh, T, name)
             sym.append([round(float(x), 9) for x in T.flatten()])
+        declared, tolerance = CONTINUOUS.get(name, ([], 0.0))
+        continuous = [(a, tuple(round(float(x), 4) for x in np.asarray(o) + shift)) for a, o in declared]
+        for axis, offset in continuous:
+            for angle in (0.4, 1.3, 2.9, 4.4):
+                T = rot_about_axis_mm(np.asarray(axis), angle)
+                T[:3, 3] = np.asarray(offset) - T[:3, :3] @ np.asarray(offset)
+                check_symmetry(mesh, T, name, tolerance)
         path = args.out / f"{name}.ply"
         path.write_bytes(trimesh.exchange.ply.export_ply(mesh, encoding="binary"))
         info[name] = {
@@ -148,7 +236,7 @@ def main() -> None:
             "size_y": round(float(hi[1] - lo[1]), 4),
             "size_z": round(float(hi[2] - lo[2]), 4),
             "symmetries_discrete": sym,
-            "symmetries_continuous": [],
+            "symmetries_continuous": [{"axis": list(a), "offset": list(o)} for a, o in continuous],
         }
         print(
             f"{name}: {len(mesh.vertices)} vertices, {len(mesh.faces)} faces, "

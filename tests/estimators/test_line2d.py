@@ -48,7 +48,7 @@ def test_view_directions_cover_the_upper_sphere():
     assert len(v) > 40
 
 
-@pytest.mark.parametrize("name", ["pvc_valve", "pvc_tee"])
+@pytest.mark.parametrize("name", ["pvc_valve", "pvc_tee", "freeform"])
 def test_pose_recovery_from_a_rendered_view(name):
     info = get_model(name)
     lib = load_or_build_library(info, INTR, SPEC, (0.45,), progress=False)

@@ -1,0 +1,49 @@
+"""Known poses recovered on the hard shapes of docs/models.md, from noise-free model clouds as a
+camera above sees them: what each estimator already holds on (LINE-2D on rendered views of them is
+in test_line2d.py)."""
+
+import numpy as np
+import pytest
+
+from scanbot.estimators import model_cloud
+from scanbot.geometry.se3 import make_T, rpy_to_R, transform_points
+from scanbot.models import get_model
+from tests.helpers import cloud, errors, make_estimator
+
+T_TRUE = make_T(rpy_to_R(np.radians([4.0, -3.0, 25.0])), np.array([0.55, 0.0, 0.05]))
+CAMERA = np.array([0.55, -0.25, 0.45])  # above and in front, as the scan's arc starts
+
+
+@pytest.fixture(autouse=True)
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("SCANBOT_CACHE_DIR", str(tmp_path / "cache"))
+
+
+def seen_from_above(name: str):
+    """The model's surface samples facing the camera, in the base frame at T_TRUE."""
+    info = get_model(name)
+    model = model_cloud(info)
+    points = transform_points(T_TRUE, model.points)
+    normals = model.normals @ T_TRUE[:3, :3].T
+    facing = ((CAMERA - points) * normals).sum(1) > 0
+    return info, cloud(points[facing], normals[facing])
+
+
+@pytest.mark.parametrize(("estimator", "name"), [("ppf", "can"), ("ppf", "freeform"), ("pca", "freeform")])
+def test_known_pose_of_a_partial_view(estimator, name):
+    # the can's rotation about its axis is free (declared symmetry): the error is taken modulo it
+    info, obs = seen_from_above(name)
+    est = make_estimator(estimator, name).estimate_cloud(obs)
+    err = errors(est.best, T_TRUE, info)
+    assert err.rot_err_deg < 0.5 and err.trans_err_mm < 0.5, err
+
+
+def test_the_can_upside_down_is_an_error():
+    # its necks differ: turned over, the can is 180 degrees off whatever its symmetry
+    info = get_model("can")
+    flipped = T_TRUE @ make_T(rpy_to_R([np.pi, 0.0, 0.0]), np.zeros(3))
+    assert errors(flipped, T_TRUE, info).rot_err_deg == pytest.approx(180.0, abs=1.0)
+    turned = T_TRUE @ make_T(rpy_to_R([0.0, 0.0, 1.0]), np.zeros(3))  # about its own axis
+    offset = np.asarray(info.symmetries_continuous[0][1])
+    turned[:3, 3] = T_TRUE[:3, 3] + T_TRUE[:3, :3] @ (offset - rpy_to_R([0.0, 0.0, 1.0]) @ offset)
+    assert errors(turned, T_TRUE, info).rot_err_deg < 0.6  # the BOP discretization's half step
