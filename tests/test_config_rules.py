@@ -89,6 +89,7 @@ INVALID: dict[str, list] = {
     "segmentation.hsv_low": [[0, 0], [0, 0, 300]],
     "segmentation.hsv_high": [[180, 255], [400, 255, 255]],
     "segmentation.min_pixels": [0, -50],
+    "segmentation.grow_fraction": [-0.1, 1.5],
     "reconstruction.refine": [BOOL],
     "reconstruction.bilateral_diameter_px": [-1],
     "reconstruction.bilateral_sigma_depth_m": [0.0, -0.006],

@@ -15,6 +15,9 @@ class SegmentationSpec:
     hsv_low: tuple[int, int, int] | None = None
     hsv_high: tuple[int, int, int] | None = None
     min_pixels: int = param(50, at_least(1))
+    # the automatic default grows the Otsu-bright object into pixels brighter than this fraction
+    # of the way from the table's median V to the object's (shaded faces); 0: Otsu's class alone
+    grow_fraction: float = param(0.1, within(0, 1))
 
     def check(self) -> None:
         if (self.hsv_low is None) != (self.hsv_high is None):

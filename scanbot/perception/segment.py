@@ -27,6 +27,12 @@ def segment_object(rgb: np.ndarray, depth_m: np.ndarray, spec: SegmentationSpec)
         if float(value[bright].mean()) - float(value[~bright].mean()) < MIN_OTSU_CONTRAST:
             return np.zeros(value.shape, bool)
         colour = bright
+        if spec.grow_fraction > 0:
+            # Otsu splits a lit top face from its shaded sides (a box: the sides are twice as far
+            # from the table's brightness as from the top's): grow from the bright pixels into
+            # those above a low threshold, a fraction of the way from the table to the object
+            table, lit = float(np.median(value[~bright])), float(np.median(value[bright]))
+            colour = value > table + spec.grow_fraction * (lit - table)
     mask = cv2.morphologyEx(colour.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     # Shading lines at steps (a socket ring, a valve body) split one object into several bright
     # pieces: join pieces a few pixels apart before choosing, then keep only object-coloured pixels.
@@ -34,8 +40,12 @@ def segment_object(rgb: np.ndarray, depth_m: np.ndarray, spec: SegmentationSpec)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(joined, connectivity=8)
     if n <= 1:
         return np.zeros(mask.shape, bool)
-    largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    if stats[largest, cv2.CC_STAT_AREA] < spec.min_pixels:
+    areas = stats[1:, cv2.CC_STAT_AREA].copy()
+    if spec.hsv_low is None and spec.grow_fraction > 0:  # grown components count only if seeded
+        seeded = np.bincount(labels[bright & (joined > 0)], minlength=n)[1:] > 0
+        areas[~seeded] = 0
+    largest = 1 + int(np.argmax(areas))
+    if areas[largest - 1] < spec.min_pixels:
         return np.zeros(mask.shape, bool)
     return (labels == largest) & (mask > 0) & (depth_m > 0)
 

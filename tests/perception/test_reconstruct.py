@@ -1,5 +1,6 @@
 """Segmentation and multi-view reconstruction on simulated scans."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -42,6 +43,22 @@ def test_automatic_segmentation_matches_the_ground_truth_mask(clean_scan):
         assert mask_iou(mask, f.mask == world.target.instance_id) > 0.8
 
 
+def test_a_box_keeps_its_shaded_sides():
+    # a carton's lit top and its shaded sides make three brightness classes: Otsu alone keeps the
+    # top only (about half the box); grown toward the table's brightness, the whole box
+    carton = [{"model": "carton", "position_xy_m": [0.55, 0.0], "rpy_deg": [0.0, 0.0, 25.0]}]
+    scenario = tiny_scenario(camera=SMALL, trajectory={"frames": 3, "keyframes": 3}, objects=carton, **CLEAN)
+    scanner = Scanner(scenario)
+    for f in scanner.frames():
+        truth = f.mask == scanner.world.target.instance_id
+        otsu = segment_object(f.rgb, f.depth_m, SegmentationSpec(grow_fraction=0.0))
+        grown = segment_object(f.rgb, f.depth_m, SegmentationSpec())
+        assert mask_iou(otsu, truth) < 0.75 < 0.88 < mask_iou(grown, truth)
+        # nothing of the table but the silhouette's mixed pixels (the 1 px the mask erosion removes)
+        rim = cv2.dilate(truth.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        assert not (grown & ~rim).any()
+
+
 def test_hsv_thresholds_and_empty_frames(clean_scan):
     _, world, frames = clean_scan
     f = frames[0]
@@ -62,7 +79,11 @@ def test_noise_free_reconstruction_lies_on_the_mesh(clean_scan):
     )
     dist = surface_distance_m(load_mesh(world.target.info), world.target.T_base_obj, rec.points_base)
     assert len(rec.steps) == len(frames) and not rec.skipped
-    assert np.quantile(dist, 0.95) < 0.5e-3
+    # no noise: what is left is the 1.5 mm voxel grid averaging a curved surface and the
+    # silhouette's pixels on the flanks seen at grazing angles (0.16 / 0.38 mm mean / p95 with
+    # Otsu's mask alone, 0.19 / 0.54 mm with the grown one, which keeps those flanks)
+    assert dist.mean() < 0.25e-3
+    assert np.quantile(dist, 0.95) < 0.6e-3
     # normals point outward: away from the object's interior, toward where the cameras were
     centre = world.target.T_base_obj[:3, 3]
     outward = ((rec.points_base - centre) * rec.normals_base).sum(1) > 0
