@@ -141,12 +141,14 @@ for _name in ("pca", "ppf", "line2d"):
             f"estimators.{_name}.icp.fine_iterations": [0],
             f"estimators.{_name}.icp.inlier_ratio": [0.0, 1.5],
             f"estimators.{_name}.icp.max_normal_angle_deg": [0.0, 200.0],
+            f"estimators.{_name}.icp.reseed_ratio_threshold": [0.0, 1.5],
         }
     )
 INVALID.update(
     {
         "estimators.pca.sign_tolerance": [-0.02],
         "estimators.pca.flips": ["some"],
+        "estimators.pca.axis_ratio_threshold": [0.0, 1.5, -0.2],
         "estimators.ppf.sampling_fraction": [0.0, 1.5],
         "estimators.ppf.angle_bins": [0, 2.5],
         "estimators.ppf.alpha_bins": [0],

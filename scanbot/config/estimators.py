@@ -34,6 +34,9 @@ class IcpSpec:
     fine_iterations: int = param(15, at_least(1))
     inlier_ratio: float = param(0.9, within(0.1, 1))  # trimming: the best share of correspondences
     max_normal_angle_deg: float = param(60.0, within(0, 180, open_lo=True))
+    # a model whose principal axes are nearly equal (eigenvalue ratio >= this; 1: never) has
+    # near-symmetries ICP cannot leave: the winner is tried again turned by each of them
+    reseed_ratio_threshold: float = param(0.75, within(0, 1, open_lo=True))
 
 
 @dataclass(frozen=True)
@@ -42,6 +45,9 @@ class PCASpec:
 
     sign_tolerance: float = param(0.02, within(0, 1))  # |projMax + projMin| / spread counted as equal
     flips: str = param("all", one_of("all", "undetermined", "none"))  # half turns tried beside Table 1
+    # eigenvalue ratio from which two PCA axes count as tied (their exchanges become candidates);
+    # 1: never. The PVC parts' models have ratios <= 0.52, a 70 x 66 x 62 mm box 0.89-0.92
+    axis_ratio_threshold: float = param(0.75, within(0, 1, open_lo=True))
     icp: IcpSpec = IcpSpec()
 
 

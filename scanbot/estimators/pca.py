@@ -13,6 +13,10 @@ partial view can determine a sign wrongly (its extreme points are not the model'
 estimator also tries the three half turns of the PCA frame (``flips="all"``; "undetermined" tries
 only those of undetermined axes, "none" the Table 1 pose alone), refines every candidate by
 coarse-to-fine ICP, and ranks them by ICP fitness. The Table 1 pose is always the first candidate.
+When two eigenvalues are nearly equal (lambda_(i+1) / lambda_i >= ``axis_ratio_threshold`` in the
+model or in the scene: a box with nearly equal sides, a can's cross-section), their axes' order
+is chance, and every proper exchange of the tied axes (up to the 24 of the octahedral group) is
+a candidate too.
 Parameters: the scenario's ``estimators.pca`` (scanbot.config.PCASpec).
 """
 
@@ -24,6 +28,7 @@ from scanbot.config import PCASpec
 from scanbot.estimators.base import Estimate, Estimator, register
 from scanbot.estimators.refine import select_and_polish
 from scanbot.geometry.se3 import inv_T, make_T
+from scanbot.geometry.symmetry import axis_exchanges
 from scanbot.perception.views import ObjectCloud
 
 UNDETERMINED = -1
@@ -70,15 +75,21 @@ def table1_rotation(rx, ry, rz, sx, sy, sz) -> np.ndarray:
     return np.column_stack(cols)
 
 
-def pca_frame(points: np.ndarray, tolerance: float) -> tuple[np.ndarray, tuple]:
+def pca_frame(points: np.ndarray, tolerance: float) -> tuple[np.ndarray, tuple, np.ndarray]:
     """T (4, 4) of the cloud's PCA frame (origin at the mean, axes by Algorithm 1 / Table 1),
-    and the three GETSIGNPCA outcomes."""
+    the three GETSIGNPCA outcomes, and the eigenvalues, largest first (m^2)."""
     mean = points.mean(axis=0)
     centred = points - mean
     eigval, eigvec = np.linalg.eigh(np.cov(centred.T))
-    rx, ry, rz = (eigvec[:, i] for i in np.argsort(eigval)[::-1])
+    order = np.argsort(eigval)[::-1]
+    rx, ry, rz = (eigvec[:, i] for i in order)
     signs = tuple(get_sign_pca(r, centred, tolerance) for r in (rx, ry, rz))
-    return make_T(table1_rotation(rx, ry, rz, *signs), mean), signs
+    return make_T(table1_rotation(rx, ry, rz, *signs), mean), signs, eigval[order]
+
+
+def eigenvalue_ratios(eigval: np.ndarray) -> list[float]:
+    """lambda_2 / lambda_1 and lambda_3 / lambda_2 (1 = two axes the cloud cannot tell apart)."""
+    return [float(eigval[1] / max(eigval[0], 1e-300)), float(eigval[2] / max(eigval[1], 1e-300))]
 
 
 @register
@@ -89,8 +100,8 @@ class PCAEstimator(Estimator):
 
     def _estimate_cloud(self, cloud: ObjectCloud) -> Estimate:
         spec, model = self.spec, self.model
-        T_base_scene, scene_signs = pca_frame(cloud.points_base, spec.sign_tolerance)
-        T_obj_model, model_signs = pca_frame(model.points, spec.sign_tolerance)
+        T_base_scene, scene_signs, scene_eig = pca_frame(cloud.points_base, spec.sign_tolerance)
+        T_obj_model, model_signs, model_eig = pca_frame(model.points, spec.sign_tolerance)
         undetermined = [
             isinstance(a, int) or isinstance(b, int) for a, b in zip(scene_signs, model_signs, strict=True)
         ]
@@ -100,9 +111,18 @@ class PCAEstimator(Estimator):
             flip = np.diag([-1.0, -1.0, -1.0, 1.0])
             flip[axis, axis] = 1.0  # a half turn about ``axis`` flips the other two
             coarse.append(T_base_scene @ flip @ inv_T(T_obj_model))
+        # nearly equal eigenvalues (in the model or in the scene) leave the axis order to chance:
+        # then every exchange of the tied axes is a hypothesis too, after Table 1's and its flips
+        ratios = {"scene": eigenvalue_ratios(scene_eig), "model": eigenvalue_ratios(model_eig)}
+        tied = [max(ratios["scene"][k], ratios["model"][k]) >= spec.axis_ratio_threshold for k in (0, 1)]
+        for P in axis_exchanges(tied):
+            if not np.allclose(np.abs(P), np.eye(3)):  # the sign cases are the flips above
+                coarse.append(T_base_scene @ make_T(P, np.zeros(3)) @ inv_T(T_obj_model))
         details = {
             "scene_axes_undetermined": [isinstance(s, int) for s in scene_signs],
             "model_axes_undetermined": [isinstance(s, int) for s in model_signs],
+            "eigenvalue_ratios": ratios,
+            "axes_tied": tied,
             "T_base_obj_coarse": coarse[0].tolist(),
         }
         if not spec.icp.enabled:

@@ -19,6 +19,7 @@ from scipy.spatial import cKDTree
 from scanbot.config import IcpSpec
 from scanbot.estimators.base import ModelCloud
 from scanbot.geometry.se3 import inv_T, make_T, so3_exp
+from scanbot.geometry.symmetry import near_symmetries
 
 _TREES: dict[int, tuple[ModelCloud, cKDTree]] = {}
 MAX_STEP_RAD = np.radians(10.0)
@@ -112,12 +113,26 @@ def refine_pose(
 
 
 class Refined(NamedTuple):
-    """A candidate after ICP, with the coarse pose it started from."""
+    """A candidate after ICP, with the coarse pose it started from (``turned``: found by turning
+    the winner by one of the model's near-symmetries)."""
 
     T_base_obj: np.ndarray
     fitness: float
     rmse_m: float
     T_base_obj_coarse: np.ndarray
+    turned: bool = False
+
+
+_NEAR: dict[tuple[int, float], tuple[ModelCloud, list[np.ndarray]]] = {}
+
+
+def model_near_symmetries(model: ModelCloud, threshold: float) -> list[np.ndarray]:
+    """The model's near-symmetries (scanbot.geometry.symmetry.near_symmetries), once per model."""
+    key = (id(model), threshold)
+    entry = _NEAR.get(key)
+    if entry is None or entry[0] is not model:
+        entry = _NEAR[key] = (model, near_symmetries(model.points, threshold))
+    return entry[1]
 
 
 def select_and_polish(
@@ -132,37 +147,57 @@ def select_and_polish(
     """Refine each candidate with a quick coarse-to-fine ICP on ``icp.quick_points`` points, rank
     them by fitness (then residual), and polish the winner with a fine ICP on up to
     ``icp.fine_points``. With ``good_fitness``, stop trying candidates once one fits that well.
-    Returns the refined candidates, best first."""
+    A model with near-symmetries (nearly equal principal axes) has the winner tried again turned
+    by each of them. Returns the refined candidates, best first."""
     d = model.info.diameter_m
     common = {"inlier_ratio": icp.inlier_ratio, "max_normal_angle_deg": icp.max_normal_angle_deg}
+
+    def quick_icp(
+        T: np.ndarray, fractions: tuple[float, ...] = icp.coarse_fractions
+    ) -> tuple[np.ndarray, float, float]:
+        return refine_pose(
+            T,
+            points_base,
+            normals_base,
+            model,
+            max_correspondence_m=tuple(f * d for f in fractions),
+            max_points=icp.quick_points,
+            iterations=icp.quick_iterations,
+            **common,
+        )
+
+    def fine_icp(T: np.ndarray) -> tuple[np.ndarray, float, float]:
+        return refine_pose(
+            T,
+            points_base,
+            normals_base,
+            model,
+            max_correspondence_m=icp.fine_fraction * d,
+            max_points=icp.fine_points,
+            iterations=icp.fine_iterations,
+            **common,
+        )
+
+    def rank(r: Refined) -> tuple[float, float]:
+        return (-round(r.fitness, 3), r.rmse_m)
+
     quick = []
     for T in candidates:
-        quick.append(
-            Refined(
-                *refine_pose(
-                    T,
-                    points_base,
-                    normals_base,
-                    model,
-                    max_correspondence_m=tuple(f * d for f in icp.coarse_fractions),
-                    max_points=icp.quick_points,
-                    iterations=icp.quick_iterations,
-                    **common,
-                ),
-                T,
-            )
-        )
+        quick.append(Refined(*quick_icp(T), T))
         if good_fitness is not None and quick[-1].fitness >= good_fitness:
             break
-    quick.sort(key=lambda r: (-round(r.fitness, 3), r.rmse_m))
-    best = refine_pose(
-        quick[0].T_base_obj,
-        points_base,
-        normals_base,
-        model,
-        max_correspondence_m=icp.fine_fraction * d,
-        max_points=icp.fine_points,
-        iterations=icp.fine_iterations,
-        **common,
-    )
-    return [Refined(*best, quick[0].T_base_obj_coarse), *quick[1:]]
+    quick.sort(key=rank)
+    best = Refined(*fine_icp(quick[0].T_base_obj), quick[0].T_base_obj_coarse)
+    near = model_near_symmetries(model, icp.reseed_ratio_threshold)
+    if near:
+        # a box with nearly equal sides fits nearly as well turned a quarter, and ICP does not
+        # leave such a minimum: each turn of the winner is refined too (it starts close: the
+        # last, shortest reach only), the best three finely (200 points cannot tell them apart:
+        # fitness 0.974 against 0.993 on 2000), and the best fit wins
+        start, reach = best.T_base_obj_coarse, icp.coarse_fractions[-1:]
+        turned = sorted(
+            (Refined(*quick_icp(best.T_base_obj @ S, reach), start, True) for S in near), key=rank
+        )
+        polished = [Refined(*fine_icp(r.T_base_obj), start, True) for r in turned[:3]]
+        best = min([best, *polished], key=rank)
+    return [best, *quick[1:]]

@@ -3,6 +3,7 @@ symmetry-aware comparisons built on them."""
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 
 import numpy as np
@@ -54,3 +55,55 @@ def align_to_symmetric(T_ref: np.ndarray, T: np.ndarray, symmetries: list[np.nda
     """T @ S for the symmetry S that brings T's rotation nearest T_ref's (the first, on ties)."""
     candidates = T @ _stack(symmetries)
     return candidates[int(np.argmin(rotation_distances(T_ref[:3, :3], candidates[:, :3, :3])))]
+
+
+def axis_exchanges(tied: Sequence[bool]) -> list[np.ndarray]:
+    """The proper signed permutations P (3 x 3, det +1) of three principal axes (largest
+    eigenvalue first) that only exchange axes tied by ``tied`` ([axes 1-2 tied, axes 2-3 tied]):
+    the 24 rotations of the octahedral group when both are, 8 when one is, and the 4 sign cases
+    alone when none is; identity first. Model axis i goes to axis perm[i]."""
+    group = [0, 1 if not tied[0] else 0, 0]
+    group[2] = group[1] if tied[1] else 2
+    out = []
+    for perm in itertools.permutations(range(3)):
+        if any(group[perm[i]] != group[i] for i in range(3)):
+            continue
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            P = np.zeros((3, 3))
+            P[list(perm), [0, 1, 2]] = signs
+            if np.linalg.det(P) > 0:
+                out.append(P)
+    return out
+
+
+def principal_axes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(T 4x4: the centroid and the principal axes as a proper rotation, largest first;
+    eigenvalues, largest first)."""
+    mean = points.mean(axis=0)
+    eigval, eigvec = np.linalg.eigh(np.cov((points - mean).T))
+    order = np.argsort(eigval)[::-1]
+    R = eigvec[:, order]
+    if np.linalg.det(R) < 0:
+        R[:, 2] = -R[:, 2]
+    return make_T(R, mean), eigval[order]
+
+
+def tied_axes(eigval: np.ndarray, threshold: float) -> list[bool]:
+    """Whether principal axes 1-2 and 2-3 have eigenvalues within ``threshold`` (ratio)."""
+    return [bool(eigval[k + 1] / max(eigval[k], 1e-300) >= threshold) for k in (0, 1)]
+
+
+def near_symmetries(points: np.ndarray, threshold: float) -> list[np.ndarray]:
+    """The turns T_obj_obj' about a cloud's centroid that exchange its nearly equal principal
+    axes (a box with nearly equal sides: its quarter turns), identity excluded; [] when no two
+    eigenvalues are within ``threshold``."""
+    T, eigval = principal_axes(points)
+    tied = tied_axes(eigval, threshold)
+    if not any(tied):
+        return []
+    R = T[:3, :3]
+    return [
+        make_T(R @ P @ R.T, T[:3, 3] - R @ P @ R.T @ T[:3, 3])
+        for P in axis_exchanges(tied)
+        if not np.allclose(P, np.eye(3))
+    ]

@@ -62,7 +62,7 @@ def test_pca_frame_of_an_asymmetric_cloud_is_well_defined():
     rng = np.random.default_rng(0)
     pts = rng.normal(size=(2000, 3)) * [0.05, 0.02, 0.01]
     pts = np.vstack([pts, [[0.4, 0.15, 0.08]]])  # one point beyond 7 sigma on every axis fixes the signs
-    T, signs = pca_frame(pts, 0.01)
+    T, signs, _ = pca_frame(pts, 0.01)
     assert not any(isinstance(s, int) for s in signs)
     assert np.isclose(np.linalg.det(T[:3, :3]), 1.0)
 

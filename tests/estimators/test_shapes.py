@@ -47,3 +47,25 @@ def test_the_can_upside_down_is_an_error():
     offset = np.asarray(info.symmetries_continuous[0][1])
     turned[:3, 3] = T_TRUE[:3, 3] + T_TRUE[:3, :3] @ (offset - rpy_to_R([0.0, 0.0, 1.0]) @ offset)
     assert errors(turned, T_TRUE, info).rot_err_deg < 0.6  # the BOP discretization's half step
+
+
+@pytest.mark.parametrize("estimator", ["pca", "ppf"])
+def test_the_carton_is_not_taken_a_quarter_turn_off(estimator):
+    # its sides differ by 4 mm: a quarter turn fits nearly as well, and only trying the winner
+    # turned by each of the box's near-symmetries (and refining the best finely) finds the truth
+    info, obs = seen_from_above("carton")
+    est = make_estimator(estimator, "carton").estimate_cloud(obs)
+    err = errors(est.best, T_TRUE, info)
+    assert err.rot_err_deg < 0.5 and err.trans_err_mm < 0.5, err
+
+
+def test_pca_reports_its_eigenvalue_ratios_and_tries_every_exchange_of_tied_axes():
+    _, obs = seen_from_above("carton")
+    details = make_estimator("pca", "carton").estimate_cloud(obs).details
+    assert details["axes_tied"] == [True, True] and details["candidates_tried"] == 24
+    assert min(details["eigenvalue_ratios"]["model"]) > 0.85  # 70 x 66 x 62 mm
+    # the tee's axes are far apart: Table 1's pose and its three half turns only
+    _, tee = seen_from_above("pvc_tee")
+    details = make_estimator("pca", "pvc_tee").estimate_cloud(tee).details
+    assert details["axes_tied"] == [False, False] and details["candidates_tried"] == 4
+    assert max(details["eigenvalue_ratios"]["model"]) < 0.6
