@@ -5,22 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from scanbot.geometry.se3 import make_T, rotation_distance, translation_distance
-from scanbot.geometry.symmetry import align_to_symmetric, symmetric_rotation_distance
+from scanbot.geometry.se3 import rotation_distance, translation_distance
+from scanbot.geometry.symmetry import align_to_symmetric, median_pose
 
-
-def median_pose(poses: list[np.ndarray], symmetries: list[np.ndarray] | None = None) -> np.ndarray:
-    """The results' median: as rotation, the medoid (the result minimising the summed eq. (3)
-    distance to all others, modulo the symmetries), which stays on SO(3); component-wise median
-    translation of the results turned to their equivalent nearest the medoid."""
-    if not poses:
-        raise ValueError("median_pose needs at least one pose")
-    sym = symmetries or [np.eye(4)]
-    R = [T[:3, :3] for T in poses]
-    dist = np.array([[symmetric_rotation_distance(a, b, sym) for b in R] for a in R])
-    medoid = poses[int(np.argmin(dist.sum(axis=1)))]
-    aligned = [align_to_symmetric(medoid, T, sym) for T in poses]
-    return make_T(medoid[:3, :3], np.median(np.array([T[:3, 3] for T in aligned]), axis=0))
+__all__ = ["deviation_from_median", "median_pose"]
 
 
 def deviation_from_median(poses: list[np.ndarray], symmetries: list[np.ndarray] | None = None) -> dict:

@@ -7,7 +7,8 @@ playing the IMU's part: the change of the camera's heading and tilt (eq. 3) shif
 projected interval of each state (eq. 5), and a_ij = |L_j ∩ R_i| / |L_j| (eq. 6), per angle, the
 two angles multiplied; rows are normalised. Emissions (eq. 7): the best estimate score in each
 sector of the frame (for line2d, the best template score there). Viterbi gives the most probable
-sector sequence; the pose is the best estimate in the final state's sector. ``constant=True`` is
+sector sequence and so one estimate per frame, the best in its state's sector; the pose is their
+median (medoid rotation, median translation, modulo the symmetries): the object does not move. ``constant=True`` is
 the paper's "mHMM" ablation (all transitions equal), which measures what the motion information
 adds.
 """
@@ -19,6 +20,7 @@ import numpy as np
 from scanbot.config import HMMSpec
 from scanbot.fusion.base import FusionResult, FusionStrategy, ViewEstimates, register
 from scanbot.geometry.se3 import inv_T
+from scanbot.geometry.symmetry import median_pose
 
 EMISSION_FLOOR = 1e-3  # a sector with no estimate is unlikely, not impossible
 
@@ -141,15 +143,23 @@ class HMMFusion(FusionStrategy):
             for a, b in zip(views, views[1:], strict=False)
         ]
         path, log_p = viterbi(log_pi, log_A, np.log(B))
-        for t in range(len(views) - 1, -1, -1):  # the latest estimate in its frame's Viterbi state
-            if path[t] in best_in[t]:
-                T, s = best_in[t][path[t]]
-                return FusionResult(
-                    T, float(s), details={"state_path": path, "frame": views[t].index, "log_prob": log_p}
-                )
-        return FusionResult(
-            None, 0.0, "the Viterbi path visits no sector with an estimate", details={"state_path": path}
-        )
+        # the Viterbi path selects one estimate per frame (paper 002: "the poses selected for each
+        # query"); the object does not move, so all of them estimate one pose: their median.
+        # Taking the latest alone hands the result to whatever the last frames saw (on the elbow
+        # the arm's last four frames repeat a template 71 degrees off)
+        chosen = [(t, *best_in[t][path[t]]) for t in range(len(views)) if path[t] in best_in[t]]
+        if not chosen:
+            return FusionResult(
+                None, 0.0, "the Viterbi path visits no sector with an estimate", details={"state_path": path}
+            )
+        T = median_pose([T for _, T, _ in chosen], symmetries)
+        score = float(np.mean([s for _, _, s in chosen]))
+        details = {
+            "state_path": path,
+            "frames_selected": [views[t].index for t, _, _ in chosen],
+            "log_prob": log_p,
+        }
+        return FusionResult(T, score, details=details)
 
 
 @register

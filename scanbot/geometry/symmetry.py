@@ -107,3 +107,17 @@ def near_symmetries(points: np.ndarray, threshold: float) -> list[np.ndarray]:
         for P in axis_exchanges(tied)
         if not np.allclose(P, np.eye(3))
     ]
+
+
+def median_pose(poses: list[np.ndarray], symmetries: list[np.ndarray] | None = None) -> np.ndarray:
+    """The results' median: as rotation, the medoid (the result minimising the summed eq. (3)
+    distance to all others, modulo the symmetries), which stays on SO(3); component-wise median
+    translation of the results turned to their equivalent nearest the medoid."""
+    if not poses:
+        raise ValueError("median_pose needs at least one pose")
+    sym = symmetries or [np.eye(4)]
+    R = [T[:3, :3] for T in poses]
+    dist = np.array([[symmetric_rotation_distance(a, b, sym) for b in R] for a in R])
+    medoid = poses[int(np.argmin(dist.sum(axis=1)))]
+    aligned = [align_to_symmetric(medoid, T, sym) for T in poses]
+    return make_T(medoid[:3, :3], np.median(np.array([T[:3, 3] for T in aligned]), axis=0))

@@ -9,14 +9,16 @@ import pytest
 from scanbot.config import HMMSpec
 from scanbot.fusion.base import ViewEstimates
 from scanbot.fusion.hmm import (
+    ConstantHMMFusion,
     HMMFusion,
     circular_overlap,
     heading_and_tilt_deg,
     transition_1d,
     viterbi,
 )
-from scanbot.geometry.se3 import look_at, make_T
+from scanbot.geometry.se3 import look_at, make_T, rpy_to_R
 
+MHMM = ConstantHMMFusion(HMMSpec())
 HMM = HMMFusion(HMMSpec())  # 8 azimuth bins of 45 degrees from -180, 3 elevation bins of 30 from 0
 
 
@@ -107,13 +109,13 @@ def views_orbiting(estimate_for, azimuths=(-100.0, -60.0, -20.0)) -> list[ViewEs
     ]
 
 
-def test_fused_pose_is_the_latest_estimate_in_its_viterbi_state_with_details():
+def test_fused_pose_is_the_median_of_the_estimates_the_viterbi_path_selects_with_details():
     T_obj = np.eye(4)
     views = views_orbiting(lambda i, az: [(T_obj, 0.8)])
     result = HMM.fuse(views, symmetries=[np.eye(4)], diameter_m=0.1, centre_obj=np.zeros(3))
-    assert result.T_base_obj is T_obj and result.confidence == pytest.approx(0.8)
-    assert set(result.details) == {"state_path", "frame", "log_prob"}
-    assert result.details["frame"] == 2  # the latest view
+    assert np.array_equal(result.T_base_obj, T_obj) and result.confidence == pytest.approx(0.8)
+    assert set(result.details) == {"state_path", "frames_selected", "log_prob"}
+    assert result.details["frames_selected"] == [0, 1, 2]
     # each view's camera position in the object frame: azimuth -100, -60, -20 at 40 degrees up
     assert result.details["state_path"] == [HMM.sector(T_obj, v.T_base_cam) for v in views]
     # eq. (1)-(7) along the path: uniform prior 1/24, emission 0.8 in each visited state, and the
@@ -122,6 +124,20 @@ def test_fused_pose_is_the_latest_estimate_in_its_viterbi_state_with_details():
     A = [HMM.transition(a.T_base_cam, b.T_base_cam) for a, b in zip(views, views[1:], strict=False)]
     expected = np.log(1 / 24) + 3 * np.log(0.8) + np.log(A[0][p[0], p[1]]) + np.log(A[1][p[1], p[2]])
     assert result.details["log_prob"] == pytest.approx(expected, rel=1e-9)
+
+
+def test_a_run_of_wrong_estimates_at_the_end_does_not_decide():
+    # five views agree, the last two see the same wrong template (as the arm's last frames do):
+    # the median of the selected estimates is the agreed pose, not the latest estimate
+    right = make_T(np.eye(3), np.array([0.002, 0.0, 0.0]))
+    wrong = make_T(rpy_to_R(np.radians([0.0, 0.0, 71.0])), np.array([0.0, 0.01, 0.0]))
+    azimuths = (-120.0, -100.0, -80.0, -60.0, -40.0, -20.0, 0.0)
+    views = views_orbiting(lambda i, az: [(wrong if i >= 5 else right, 0.9)], azimuths)
+    for strategy in (HMM, MHMM):
+        result = strategy.fuse(views, symmetries=[np.eye(4)], diameter_m=0.1, centre_obj=np.zeros(3))
+        assert np.allclose(result.T_base_obj, right), strategy.name
+        selected = result.details["frames_selected"]
+        assert sum(i < 5 for i in selected) > sum(i >= 5 for i in selected)
 
 
 def test_estimates_below_the_emission_floor_give_no_estimate():
@@ -138,7 +154,7 @@ def test_of_equal_scores_in_one_sector_the_first_candidate_wins():
     b = make_T(np.eye(3), np.array([-0.001, 0.0, 0.0]))  # same sector, same score, listed second
     views = views_orbiting(lambda i, az: [(a, 0.7), (b, 0.7)])
     result = HMM.fuse(views, symmetries=[np.eye(4)], diameter_m=0.1, centre_obj=np.zeros(3))
-    assert result.T_base_obj is a
+    assert np.array_equal(result.T_base_obj, a)
 
 
 def test_fuse_hands_the_bounding_box_centre_to_the_sectors():
