@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from scanbot.geometry.se3 import make_T, rotation_distances, so3_exp
+from scanbot.geometry.se3 import make_T, norms, rotation_distances, so3_exp, so3_log_batch
 
 # BOP's discretization of continuous symmetries (bop_toolkit_lib.misc.get_symmetry_transformations,
 # max_sym_disc_step of the BOP19 evaluation): the farthest vertex travels at most this fraction of
@@ -115,9 +115,16 @@ def median_pose(poses: list[np.ndarray], symmetries: list[np.ndarray] | None = N
     translation of the results turned to their equivalent nearest the medoid."""
     if not poses:
         raise ValueError("median_pose needs at least one pose")
-    sym = symmetries or [np.eye(4)]
-    R = [T[:3, :3] for T in poses]
-    dist = np.array([[symmetric_rotation_distance(a, b, sym) for b in R] for a in R])
+    symmetries = symmetries or [np.eye(4)]
+    sym = _stack(symmetries)[:, :3, :3]
+    R = np.asarray([T[:3, :3] for T in poses], float)
+    n = len(R)
+    RS = R[:, None] @ sym[None]  # (n, K, 3, 3): every result turned by every symmetry
+    # per pair, the symmetry with the largest trace of Ra^T Rb S is the nearest (the angle falls
+    # as the trace grows); its eq. (3) distance is then taken exactly, from the rotation vector
+    nearest = np.einsum("aij,bkij->abk", R, RS).argmax(axis=2)
+    pair = np.swapaxes(R, 1, 2)[:, None] @ RS[np.arange(n)[None, :], nearest]
+    dist = norms(so3_log_batch(pair.reshape(-1, 3, 3))).reshape(n, n)
     medoid = poses[int(np.argmin(dist.sum(axis=1)))]
-    aligned = [align_to_symmetric(medoid, T, sym) for T in poses]
+    aligned = [align_to_symmetric(medoid, T, symmetries) for T in poses]
     return make_T(medoid[:3, :3], np.median(np.array([T[:3, 3] for T in aligned]), axis=0))
