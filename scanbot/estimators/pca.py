@@ -26,7 +26,7 @@ import numpy as np
 
 from scanbot.config import PCASpec
 from scanbot.estimators.base import Estimate, Estimator, register
-from scanbot.estimators.refine import select_and_polish
+from scanbot.estimators.refine import icp_constraints, select_and_polish
 from scanbot.geometry.se3 import inv_T, make_T
 from scanbot.geometry.symmetry import axis_exchanges
 from scanbot.perception.views import ObjectCloud
@@ -129,6 +129,7 @@ class PCAEstimator(Estimator):
             return Estimate([(T, 1.0) for T in coarse], details=details)
         refined = select_and_polish(coarse, cloud.points_base, cloud.normals_base, model, spec.icp)
         details.update(
+            icp_constraints=icp_constraints(cloud.points_base, cloud.normals_base),
             icp_fitness=refined[0].fitness,
             icp_rmse_mm=refined[0].rmse_m * 1000,
             candidates_tried=len(refined),

@@ -25,7 +25,7 @@ import numpy as np
 
 from scanbot.config import PPFSpec
 from scanbot.estimators.base import Estimate, Estimator, ModelCloud, register
-from scanbot.estimators.refine import select_and_polish
+from scanbot.estimators.refine import icp_constraints, select_and_polish
 from scanbot.geometry.se3 import make_T, project_to_so3, rotation_distance
 from scanbot.io import atomic_path, cache_dir, digest
 from scanbot.lazy import lazy_module
@@ -297,6 +297,7 @@ class PPFEstimator(Estimator):
         refined = select_and_polish(
             [T for T, _ in best], cloud.points_base, cloud.normals_base, model, spec.icp
         )
+        details["icp_constraints"] = icp_constraints(cloud.points_base, cloud.normals_base)
         details["icp_fitness"] = refined[0].fitness
         details["icp_rmse_mm"] = refined[0].rmse_m * 1000
         return Estimate(

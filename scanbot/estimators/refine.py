@@ -201,3 +201,23 @@ def select_and_polish(
         polished = [Refined(*fine_icp(r.T_base_obj), start, True) for r in turned[:3]]
         best = min([best, *polished], key=rank)
     return [best, *quick[1:]]
+
+
+def icp_constraints(points_base: np.ndarray, normals_base: np.ndarray) -> dict:
+    """How well point-to-plane ICP is constrained by a cloud: the eigen-decomposition of the
+    normal matrix sum n n^T (translation) and of sum (r x n)(r x n)^T / L^2 (rotation about the
+    centroid, r the lever arm, L its RMS length so both are unitless). A ratio of the smallest to
+    the largest eigenvalue near 0 means ICP cannot see motion along (about) that direction: a plane
+    slides within itself, a cylinder or an extrusion along its axis, a surface of revolution turns
+    about it. Directions are unit vectors in the base frame."""
+    n = np.asarray(normals_base, float)
+    r = np.asarray(points_base, float) - np.mean(points_base, axis=0)
+    lever = np.sqrt(np.mean((r**2).sum(1))) or 1.0
+    report = {}
+    for key, rows in (("translation", n), ("rotation", np.cross(r, n) / lever)):
+        eigval, eigvec = np.linalg.eigh(rows.T @ rows / len(rows))
+        report[key] = {
+            "eigenvalue_ratio": float(eigval[0] / max(eigval[-1], 1e-300)),
+            "weakest_direction_base": [float(x) for x in eigvec[:, 0]],
+        }
+    return report

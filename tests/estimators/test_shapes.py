@@ -69,3 +69,37 @@ def test_pca_reports_its_eigenvalue_ratios_and_tries_every_exchange_of_tied_axes
     details = make_estimator("pca", "pvc_tee").estimate_cloud(tee).details
     assert details["axes_tied"] == [False, False] and details["candidates_tried"] == 4
     assert max(details["eigenvalue_ratios"]["model"]) < 0.6
+
+
+def test_icp_constraints_name_the_directions_a_surface_leaves_free():
+    from scanbot.estimators.refine import icp_constraints
+
+    rng = np.random.default_rng(1)
+    # a plane: sliding within it is invisible to point-to-plane ICP
+    plane = icp_constraints(
+        np.c_[rng.uniform(-0.05, 0.05, (500, 2)), np.zeros(500)], np.tile([0, 0, 1.0], (500, 1))
+    )
+    assert plane["translation"]["eigenvalue_ratio"] < 1e-12
+    assert abs(plane["translation"]["weakest_direction_base"][2]) < 1e-9  # an in-plane direction
+    # a cylinder along x: translation along x and rotation about x are free
+    a, x = rng.uniform(0, 2 * np.pi, 2000), rng.uniform(-0.08, 0.08, 2000)
+    normals = np.c_[np.zeros(2000), np.cos(a), np.sin(a)]
+    cyl = icp_constraints(np.c_[x, 0.02 * normals[:, 1:]], normals)
+    # (about x exactly free only about the true axis: the samples' centroid is 0.1 mm off it)
+    for key, tolerance in (("translation", 1e-12), ("rotation", 1e-3)):
+        assert cyl[key]["eigenvalue_ratio"] < tolerance
+        assert abs(abs(cyl[key]["weakest_direction_base"][0]) - 1) < 1e-3
+    # a full sphere constrains every translation and no rotation
+    u = rng.normal(size=(3000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    sphere = icp_constraints(0.03 * u, u)
+    assert sphere["translation"]["eigenvalue_ratio"] > 0.9 and sphere["rotation"]["eigenvalue_ratio"] < 1e-12
+
+
+def test_the_estimators_report_the_profiles_weak_axis():
+    info, obs = seen_from_above("profile")
+    details = make_estimator("ppf", "profile").estimate_cloud(obs).details
+    axis_base = T_TRUE[:3, 0]  # the extrusion runs along the model's x
+    weak = np.asarray(details["icp_constraints"]["translation"]["weakest_direction_base"])
+    assert abs(weak @ axis_base) > 0.9
+    assert details["icp_constraints"]["translation"]["eigenvalue_ratio"] < 0.2
