@@ -24,6 +24,7 @@ from scanbot.geometry.symmetry import near_symmetries
 _TREES: dict[int, tuple[ModelCloud, cKDTree]] = {}
 MAX_STEP_RAD = np.radians(10.0)
 NORMAL_WEIGHT_M = 0.02  # a normal 60 degrees off counts like 2 cm of distance
+RESEED_MIN_GAIN = 0.005  # fitness a near-symmetric turn must gain over the winner (the carton's: 0.019)
 
 
 def _tree(model: ModelCloud) -> cKDTree:
@@ -199,7 +200,11 @@ def select_and_polish(
             (Refined(*quick_icp(best.T_base_obj @ S, reach), start, True) for S in near), key=rank
         )
         polished = [Refined(*fine_icp(r.T_base_obj), start, True) for r in turned[:3]]
-        best = min([best, *polished], key=rank)
+        better = min(polished, key=rank)
+        # a tie is no evidence (the junction box's square shell fits turned a quarter as well,
+        # fitness 1.000 both ways): a turn wins only by fitting RESEED_MIN_GAIN more of the points
+        if better.fitness >= best.fitness + RESEED_MIN_GAIN:
+            best = better
     return [best, *quick[1:]]
 
 

@@ -23,6 +23,10 @@ from scanbot.geometry.se3 import inv_T
 from scanbot.geometry.symmetry import median_pose
 
 EMISSION_FLOOR = 1e-3  # a sector with no estimate is unlikely, not impossible
+# a transition the camera motion rules out is all but impossible (27.6 nats, four frames of the
+# strongest evidence against the emission floor); a floor rather than 0 keeps the path from
+# hanging on whether a standing camera moved by 0 or by 1e-14 degrees
+TRANSITION_FLOOR = 1e-12
 
 
 def interval_overlap(a0: float, a1: float, b0: float, b1: float) -> float:
@@ -99,8 +103,11 @@ class HMMFusion(FusionStrategy):
         c = (inv_T(T_base_obj) @ T_base_cam)[:3, 3]
         if centre_obj is not None:
             c = c - centre_obj
-        az = np.degrees(np.arctan2(c[1], c[0]))
-        el = np.degrees(np.arcsin(np.clip(c[2] / max(np.linalg.norm(c), 1e-12), -1, 1)))
+        # LINE-2D's templates look from icosphere vertices, which lie on the bin edges (azimuth
+        # 90, -180): rounded to 1e-9 degrees (and 180 taken as -180), such a pose falls in the same
+        # bin whatever rounding error it carries (a BOP round trip's 1e-16 moved six of them)
+        az = (round(float(np.degrees(np.arctan2(c[1], c[0]))), 9) + 180.0) % 360.0 - 180.0
+        el = round(float(np.degrees(np.arcsin(np.clip(c[2] / max(np.linalg.norm(c), 1e-12), -1, 1)))), 9)
         i = min(np.searchsorted(self.az_edges, az, side="right") - 1, len(self.az_edges) - 2)
         j = min(max(np.searchsorted(self.el_edges, el, side="right") - 1, 0), len(self.el_edges) - 2)
         return int(i * (len(self.el_edges) - 1) + j)
@@ -139,7 +146,7 @@ class HMMFusion(FusionStrategy):
             best_in.append(per)
         log_pi = np.log(np.full(n, 1.0 / n))  # eq. (1): equal apertures
         log_A = [
-            np.log(self.transition(a.T_base_cam, b.T_base_cam) + 1e-300)
+            np.log(np.maximum(self.transition(a.T_base_cam, b.T_base_cam), TRANSITION_FLOOR))
             for a, b in zip(views, views[1:], strict=False)
         ]
         path, log_p = viterbi(log_pi, log_A, np.log(B))

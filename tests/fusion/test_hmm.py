@@ -167,3 +167,19 @@ def test_fuse_hands_the_bounding_box_centre_to_the_sectors():
     assert result.details["state_path"] == [HMM.sector(np.eye(4), v.T_base_cam, centre) for v in views]
     around_origin = [HMM.sector(np.eye(4), v.T_base_cam, np.zeros(3)) for v in views]
     assert around_origin != result.details["state_path"]
+
+
+def test_a_pose_on_a_sector_edge_stays_in_its_sector_whatever_its_rounding():
+    # LINE-2D's template viewpoints lie on the edges (azimuth 90 and -180 degrees): 1e-15 of
+    # rounding error either way must not move an estimate to the neighbouring sector
+    for azimuth in (90.0, -180.0, 180.0, 45.0):
+        a = np.radians(azimuth)
+        sectors = set()
+        for eps in (-1e-15, 0.0, 1e-15):
+            camera = make_T(np.eye(3), np.array([0.4 * np.cos(a + eps), 0.4 * np.sin(a + eps), 0.3]))
+            sectors.add(HMM.sector(np.eye(4), camera))
+        assert len(sectors) == 1, azimuth
+    at_plus, at_minus = (
+        HMM.sector(np.eye(4), make_T(np.eye(3), np.array([-0.4, y, 0.3]))) for y in (1e-17, -1e-17)
+    )
+    assert at_plus == at_minus  # +180 and -180 degrees are one edge
