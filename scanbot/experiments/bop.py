@@ -3,8 +3,8 @@
 of compare's summary (``scanbot compare --bop-results``).
 
 Scene k of the dataset is the k-th trial in the experiment's plan (variants in order, then trials),
-re-simulated from its seed: the same scan the trial ran on (checked against its result file),
-written as ``scanbot export-bop`` writes a scan. The external method is judged per trial on the
+simulated again from its scenario and seed (a scan is deterministic in them; the object's true
+pose is checked against the trial's result file), written as ``scanbot export-bop`` writes a scan. The external method is judged per trial on the
 trial's single-view frame (the frame scanbot's own single-view estimates are judged on), with the
 metric code of ``scanbot run``: its rows are the summary's ``single`` mode.
 """
@@ -106,7 +106,8 @@ def export_experiment(
 
 
 def _check_same_scan(scan, trial_file: Path) -> None:
-    """The re-simulated scan is the one the trial ran on (where the trial has run)."""
+    """The object's true pose of the scan simulated again is the trial's (where the trial has
+    run): a scan made by another scanbot version, or from another scene, is refused."""
     trial = read_json(trial_file)
     if trial is None or trial.get("failed") or "T_base_obj_gt" not in trial:
         return

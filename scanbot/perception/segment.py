@@ -28,9 +28,9 @@ def segment_object(rgb: np.ndarray, depth_m: np.ndarray, spec: SegmentationSpec)
             return np.zeros(value.shape, bool)
         colour = bright
         if spec.grow_fraction > 0:
-            # Otsu splits a lit top face from its shaded sides (a box: the sides are twice as far
-            # from the table's brightness as from the top's): grow from the bright pixels into
-            # those above a low threshold, a fraction of the way from the table to the object
+            # Otsu splits a lit top face from its shaded sides (a box's sides, V near 135, lie
+            # nearer the table's 100 than the top's 255): grow from the bright pixels into those
+            # above a low threshold, a fraction of the way from the table to the object
             table, lit = float(np.median(value[~bright])), float(np.median(value[bright]))
             colour = value > table + spec.grow_fraction * (lit - table)
     mask = cv2.morphologyEx(colour.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
