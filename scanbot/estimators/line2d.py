@@ -109,8 +109,9 @@ class Line2DEstimator(Estimator):
         if spec.icp.enabled and view.cloud is not None:
             cloud = view.cloud
             refined = select_and_polish(
-                [T for T, _ in candidates], cloud.points_base, cloud.normals_base, self.model, spec.icp
-            )
+                [T for T, _ in candidates], cloud.points_base, cloud.normals_base, self.model, spec.icp,
+                free_space=cloud.free_space,
+            )  # fmt: skip
             # the similarities stay in rank order: the best fit after ICP gets the top one
             candidates = [(r.T_base_obj, s) for r, (_, s) in zip(refined, candidates, strict=False)]
             coarse = [r.T_base_obj_coarse for r in refined]

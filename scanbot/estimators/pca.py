@@ -26,7 +26,7 @@ import numpy as np
 
 from scanbot.config import PCASpec
 from scanbot.estimators.base import Estimate, Estimator, register
-from scanbot.estimators.refine import icp_constraints, select_and_polish
+from scanbot.estimators.refine import free_space_violation, icp_constraints, select_and_polish
 from scanbot.geometry.se3 import inv_T, make_T
 from scanbot.geometry.symmetry import axis_exchanges
 from scanbot.perception.views import ObjectCloud
@@ -127,9 +127,12 @@ class PCAEstimator(Estimator):
         }
         if not spec.icp.enabled:
             return Estimate([(T, 1.0) for T in coarse], details=details)
-        refined = select_and_polish(coarse, cloud.points_base, cloud.normals_base, model, spec.icp)
+        refined = select_and_polish(
+            coarse, cloud.points_base, cloud.normals_base, model, spec.icp, free_space=cloud.free_space
+        )
         details.update(
             icp_constraints=icp_constraints(cloud.points_base, cloud.normals_base),
+            free_space_violation=free_space_violation(cloud, refined[0].T_base_obj, model),
             icp_fitness=refined[0].fitness,
             icp_rmse_mm=refined[0].rmse_m * 1000,
             candidates_tried=len(refined),

@@ -25,7 +25,7 @@ import numpy as np
 
 from scanbot.config import PPFSpec
 from scanbot.estimators.base import Estimate, Estimator, ModelCloud, register
-from scanbot.estimators.refine import icp_constraints, select_and_polish
+from scanbot.estimators.refine import free_space_violation, icp_constraints, select_and_polish
 from scanbot.geometry.se3 import make_T, project_to_so3, rotation_distance
 from scanbot.io import atomic_path, cache_dir, digest
 from scanbot.lazy import lazy_module
@@ -295,9 +295,15 @@ class PPFEstimator(Estimator):
             total = sum(v for _, v in clusters)
             return Estimate([(T, v / total) for T, v in best], details=details)
         refined = select_and_polish(
-            [T for T, _ in best], cloud.points_base, cloud.normals_base, model, spec.icp
+            [T for T, _ in best],
+            cloud.points_base,
+            cloud.normals_base,
+            model,
+            spec.icp,
+            free_space=cloud.free_space,
         )
         details["icp_constraints"] = icp_constraints(cloud.points_base, cloud.normals_base)
+        details["free_space_violation"] = free_space_violation(cloud, refined[0].T_base_obj, model)
         details["icp_fitness"] = refined[0].fitness
         details["icp_rmse_mm"] = refined[0].rmse_m * 1000
         return Estimate(

@@ -20,11 +20,15 @@ from scanbot.config import IcpSpec
 from scanbot.estimators.base import ModelCloud
 from scanbot.geometry.se3 import inv_T, make_T, so3_exp
 from scanbot.geometry.symmetry import near_symmetries
+from scanbot.perception.freespace import FreeSpace
 
 _TREES: dict[int, tuple[ModelCloud, cKDTree]] = {}
 MAX_STEP_RAD = np.radians(10.0)
 NORMAL_WEIGHT_M = 0.02  # a normal 60 degrees off counts like 2 cm of distance
 RESEED_MIN_GAIN = 0.005  # fitness a near-symmetric turn must gain over the winner (the carton's: 0.019)
+# free-space violations closer than this are noise (every carton hypothesis sees 0.1-0.2 % of its
+# surface seen through); a junction box turned wrong shows 1 % or more, the right one 0.01 %
+VIOLATION_STEP = 0.005
 
 
 def _tree(model: ModelCloud) -> cKDTree:
@@ -144,6 +148,7 @@ def select_and_polish(
     icp: IcpSpec,
     *,
     good_fitness: float | None = None,
+    free_space: FreeSpace | None = None,
 ) -> list[Refined]:
     """Refine each candidate with a quick coarse-to-fine ICP on ``icp.quick_points`` points, rank
     them by fitness (then residual), and polish the winner with a fine ICP on up to
@@ -179,8 +184,19 @@ def select_and_polish(
             **common,
         )
 
-    def rank(r: Refined) -> tuple[float, float]:
-        return (-round(r.fitness, 3), r.rmse_m)
+    seen_through: dict[int, float] = {}
+
+    def violation(r: Refined) -> float:
+        """Free space breaks fitness ties (0 without depth images)."""
+        if free_space is None:
+            return 0.0
+        key = id(r.T_base_obj)
+        if key not in seen_through:
+            seen_through[key] = free_space.violation(r.T_base_obj, model.points, model.normals)
+        return seen_through[key]
+
+    def rank(r: Refined) -> tuple[float, int, float]:
+        return (-round(r.fitness, 3), int(violation(r) / VIOLATION_STEP), r.rmse_m)
 
     quick = []
     for T in candidates:
@@ -201,9 +217,14 @@ def select_and_polish(
         )
         polished = [Refined(*fine_icp(r.T_base_obj), start, True) for r in turned[:3]]
         better = min(polished, key=rank)
-        # a tie is no evidence (the junction box's square shell fits turned a quarter as well,
-        # fitness 1.000 both ways): a turn wins only by fitting RESEED_MIN_GAIN more of the points
-        if better.fitness >= best.fitness + RESEED_MIN_GAIN:
+        # a fitness tie is no evidence (the junction box's square shell fits turned a quarter as
+        # well, 1.000 both ways): without depth images to break it, a turn wins only by fitting
+        # RESEED_MIN_GAIN more of the points; with them, free space decides ties
+        if (
+            (rank(better) < rank(best))
+            if free_space is not None
+            else (better.fitness >= best.fitness + RESEED_MIN_GAIN)
+        ):
             best = better
     return [best, *quick[1:]]
 
@@ -226,3 +247,11 @@ def icp_constraints(points_base: np.ndarray, normals_base: np.ndarray) -> dict:
             "weakest_direction_base": [float(x) for x in eigvec[:, 0]],
         }
     return report
+
+
+def free_space_violation(cloud, T_base_obj: np.ndarray, model: ModelCloud) -> float | None:
+    """The share of the model's seen side that the cloud's depth images saw through at this pose
+    (scanbot.perception.freespace), or None for a cloud without depth images."""
+    if cloud.free_space is None:
+        return None
+    return cloud.free_space.violation(T_base_obj, model.points, model.normals)

@@ -18,6 +18,7 @@ import numpy as np
 
 from scanbot.config import ReconstructionSpec, SegmentationSpec
 from scanbot.geometry.camera import Intrinsics
+from scanbot.perception.freespace import FreeSpace
 from scanbot.perception.reconstruct import segment_and_backproject
 from scanbot.sim.scan import Frame, believed_T_base_cam
 
@@ -29,6 +30,7 @@ class ObjectCloud:
     points_base: np.ndarray  # (N, 3) metres
     normals_base: np.ndarray  # (N, 3) unit, outward
     frames: list[int] = field(default_factory=list)  # the scan frames it comes from
+    free_space: FreeSpace | None = None  # what those frames' depth images saw, for scoring poses
 
 
 class View:
@@ -74,7 +76,8 @@ class View:
         if seen is None:
             return None, None
         pcd = seen[3]
-        return seen[0], ObjectCloud(np.asarray(pcd.points), np.asarray(pcd.normals), [self.index])
+        free = FreeSpace.of_images([self.depth_m], [self.T_base_cam], self.intrinsics.K)
+        return seen[0], ObjectCloud(np.asarray(pcd.points), np.asarray(pcd.normals), [self.index], free)
 
 
 class ViewSource:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -17,6 +18,7 @@ from scanbot.evaluation.surface import (
     visible_surface_samples,
 )
 from scanbot.models import get_model, load_mesh
+from scanbot.perception.freespace import FreeSpace
 from scanbot.perception.reconstruct import Reconstruction, reconstruct
 from scanbot.perception.segment import mask_iou
 from scanbot.perception.views import ObjectCloud
@@ -36,11 +38,21 @@ class ReconstructionResult:
     keyframes: dict[int, Frame]
     T_tool_cam: np.ndarray
     notes: list[str] = field(default_factory=list)
+    K: np.ndarray | None = None  # the scan's camera matrix (free space of the cloud)
 
-    @property
+    @cached_property
     def cloud(self) -> ObjectCloud:
+        """The reconstruction as an object cloud, with its keyframes' depth images placed at the
+        camera poses ICP refined (those the cloud was fused with)."""
         rec = self.reconstruction
-        return ObjectCloud(rec.points_base, rec.normals_base, [s.index for s in rec.steps])
+        free = None
+        if self.K is not None:
+            free = FreeSpace.of_images(
+                [self.keyframes[s.index].depth_m for s in rec.steps],
+                [s.T_base_cam_refined for s in rec.steps],
+                self.K,
+            )
+        return ObjectCloud(rec.points_base, rec.normals_base, [s.index for s in rec.steps], free)
 
 
 def reconstruct_scan(
@@ -84,7 +96,7 @@ def reconstruct_scan(
         "reconstruction_time_s": reconstruct_s,
         **reconstruction_report(rec, frames, scan, T_tool_cam=T_tool_cam),
     }
-    return ReconstructionResult(report, rec, frames, T_tool_cam, list(rec.skipped))
+    return ReconstructionResult(report, rec, frames, T_tool_cam, list(rec.skipped), K=scan.intrinsics.K)
 
 
 def _pose_error_stats(errors: list[tuple[float, float]]) -> dict:

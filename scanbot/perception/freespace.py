@@ -1,0 +1,71 @@
+"""Free space: what the depth images say is empty. A pose whose model surface would lie in front
+of the measured depth, where a camera saw past it to something farther, is contradicted by that
+image; ICP fitness cannot see this (it asks whether the observed points have a model point near,
+not whether the model's seen side was observed). It separates a junction box from its quarter
+turn: both fit every observed point, but the turned one puts a conduit hub where the camera saw
+the table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+NEAR_WINDOW_PX = 5  # a model point is compared with the nearest depth within 2 px: silhouettes
+MARGIN_M = 0.005  # in front of the measured surface by more than this: seen through (4 sigma at 0.45 m)
+MODEL_SAMPLES = 1500
+
+
+def nearest_depth(depth_m: np.ndarray, window_px: int = NEAR_WINDOW_PX) -> np.ndarray:
+    """The nearest measured depth within a window around each measured pixel, so that a pose a
+    pixel or two off at a silhouette is not taken as seen through; 0 (unknown) where the pixel
+    itself has no measurement: a face seen at a grazing angle drops out of the depth image, and
+    the table measured beside it says nothing about it."""
+    far = np.float32(1e3)
+    near = cv2.erode(
+        np.where(depth_m > 0, depth_m, far).astype(np.float32), np.ones((window_px, window_px), np.uint8)
+    )
+    return np.where((depth_m > 0) & (near < far), near, np.float32(0.0)).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class FreeSpace:
+    """The depth images a cloud came from, with the (believed) camera poses they were placed at."""
+
+    depth_near_m: tuple[np.ndarray, ...]  # per image, nearest_depth of its depth (metres, 0 = none)
+    T_cam_base: tuple[np.ndarray, ...]
+    K: np.ndarray
+
+    @classmethod
+    def of_images(cls, depths_m, T_base_cams, K: np.ndarray) -> FreeSpace:
+        return cls(
+            tuple(nearest_depth(d) for d in depths_m),
+            tuple(np.linalg.inv(np.asarray(T)) for T in T_base_cams),
+            np.asarray(K, float),
+        )
+
+    def violation(self, T_base_obj: np.ndarray, points_obj: np.ndarray, normals_obj: np.ndarray) -> float:
+        """The share of the model's camera-facing surface samples (inside an image, with a
+        measurement there) that lie more than MARGIN_M in front of the measured depth, over all
+        images."""
+        pick = np.linspace(0, len(points_obj) - 1, min(MODEL_SAMPLES, len(points_obj))).astype(int)
+        P, N = points_obj[pick], normals_obj[pick]
+        fx, fy, cx, cy = self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2]
+        seen_through = counted = 0
+        for depth, T_cam_base in zip(self.depth_near_m, self.T_cam_base, strict=True):
+            T = T_cam_base @ T_base_obj
+            p = P @ T[:3, :3].T + T[:3, 3]
+            facing = ((N @ T[:3, :3].T) * p).sum(1) < 0
+            z = np.where(p[:, 2] > 1e-6, p[:, 2], np.inf)
+            u = np.rint(p[:, 0] / z * fx + cx).astype(int)
+            v = np.rint(p[:, 1] / z * fy + cy).astype(int)
+            h, w = depth.shape
+            inside = facing & np.isfinite(z) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+            measured = np.zeros(len(p), np.float32)
+            measured[inside] = depth[v[inside], u[inside]]
+            valid = inside & (measured > 0)
+            counted += int(valid.sum())
+            seen_through += int((valid & (p[:, 2] < measured - MARGIN_M)).sum())
+        return seen_through / counted if counted else 0.0

@@ -1,0 +1,58 @@
+"""Free space: a model surface placed where a depth image saw something farther is seen through."""
+
+import numpy as np
+
+from scanbot.geometry.camera import Intrinsics
+from scanbot.geometry.se3 import make_T
+from scanbot.perception.freespace import MARGIN_M, FreeSpace, nearest_depth
+
+INTR = Intrinsics(160, 120, 140.0, 140.0, 79.5, 59.5)
+CAMERA = make_T(np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, 0.5]))  # 0.5 m above z = 0, looking down
+
+
+def square(size_m: float = 0.04, n: int = 20):
+    """The top face of a square patch (model frame): points and upward normals."""
+    g = np.linspace(-size_m / 2, size_m / 2, n)
+    xy = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    return np.c_[xy, np.zeros(len(xy))], np.tile([0.0, 0.0, 1.0], (len(xy), 1))
+
+
+def table_seen(height_m: float = 0.0) -> np.ndarray:
+    """The depth image of a table at z = height_m."""
+    return np.full((INTR.height, INTR.width), 0.5 - height_m, np.float32)
+
+
+def test_a_surface_floating_in_front_of_the_measured_table_is_seen_through():
+    points, normals = square()
+    free = FreeSpace.of_images([table_seen()], [CAMERA], INTR.K)
+    on_table = make_T(np.eye(3), np.array([0.0, 0.0, 0.0]))
+    floating = make_T(np.eye(3), np.array([0.0, 0.0, 0.03]))  # 3 cm above what the camera saw
+    below = make_T(np.eye(3), np.array([0.0, 0.0, -0.03]))  # hidden under the table: no evidence against
+    assert free.violation(on_table, points, normals) == 0.0
+    assert free.violation(floating, points, normals) == 1.0
+    assert free.violation(below, points, normals) == 0.0
+    # within the margin of the measured surface is not seen through
+    just_above = make_T(np.eye(3), np.array([0.0, 0.0, 0.8 * MARGIN_M]))
+    assert free.violation(just_above, points, normals) == 0.0
+
+
+def test_faces_turned_away_and_pixels_without_depth_count_for_nothing():
+    points, normals = square()
+    floating = make_T(np.eye(3), np.array([0.0, 0.0, 0.03]))
+    upside_down = FreeSpace.of_images([table_seen()], [CAMERA], INTR.K)
+    assert upside_down.violation(floating, points, -normals) == 0.0  # its back faces the camera
+    dropped = table_seen()
+    dropped[:, : INTR.width // 2] = 0.0  # half the image has no measurement
+    half = FreeSpace.of_images([dropped], [CAMERA], INTR.K)
+    assert half.violation(floating, points, normals) == 1.0  # the measured half alone decides
+    none = FreeSpace.of_images([np.zeros_like(dropped)], [CAMERA], INTR.K)
+    assert none.violation(floating, points, normals) == 0.0
+
+
+def test_the_nearest_depth_forgives_two_pixels_at_a_silhouette_but_not_a_dropout():
+    depth = np.full((20, 20), 0.6, np.float32)
+    depth[:, 10:] = 0.45  # an object's edge at column 10
+    depth[5, 3] = 0.0  # one dropped pixel on the table
+    near = nearest_depth(depth)
+    assert near[0, 8] == np.float32(0.45) and near[0, 7] == np.float32(0.6)  # 2 px reach
+    assert near[5, 3] == 0.0  # no measurement there: unknown, not the neighbours' table
