@@ -151,10 +151,11 @@ def select_and_polish(
     free_space: FreeSpace | None = None,
 ) -> list[Refined]:
     """Refine each candidate with a quick coarse-to-fine ICP on ``icp.quick_points`` points, rank
-    them by fitness (then residual), and polish the winner with a fine ICP on up to
-    ``icp.fine_points``. With ``good_fitness``, stop trying candidates once one fits that well.
-    A model with near-symmetries (nearly equal principal axes) has the winner tried again turned
-    by each of them. Returns the refined candidates, best first."""
+    them by fitness, then (with ``free_space``, the cloud's depth images) by how much of their
+    seen side the images saw through, then by residual, and polish the winner with a fine ICP on
+    up to ``icp.fine_points``. With ``good_fitness``, stop trying candidates once one fits that
+    well. A model with near-symmetries (nearly equal principal axes) has the winner tried again
+    turned by each of them. Returns the refined candidates, best first."""
     d = model.info.diameter_m
     common = {"inlier_ratio": icp.inlier_ratio, "max_normal_angle_deg": icp.max_normal_angle_deg}
 
@@ -184,7 +185,7 @@ def select_and_polish(
             **common,
         )
 
-    seen_through: dict[int, float] = {}
+    seen_through: dict[int, float] = {}  # by id of the pose: every Refined stays alive in here
 
     def violation(r: Refined) -> float:
         """Free space breaks fitness ties (0 without depth images)."""
