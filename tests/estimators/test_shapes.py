@@ -103,3 +103,30 @@ def test_the_estimators_report_the_profiles_weak_axis():
     weak = np.asarray(details["icp_constraints"]["translation"]["weakest_direction_base"])
     assert abs(weak @ axis_base) > 0.9
     assert details["icp_constraints"]["translation"]["eigenvalue_ratio"] < 0.2
+
+
+class MarkedFreeSpace:
+    """A stand-in for the depth images: poses turned by the tee's symmetry are 'seen through'."""
+
+    def __init__(self, T_bad):
+        self.T_bad = T_bad
+
+    def violation(self, T_base_obj, points_obj, normals_obj):
+        return 0.2 if np.allclose(T_base_obj[:3, :3], self.T_bad[:3, :3], atol=0.05) else 0.0
+
+
+def test_free_space_decides_between_equally_fitting_candidates():
+    # the tee and its half turn fit its cloud equally (fitness ties); whichever of them free
+    # space contradicts loses, in either order (without it the residual decides)
+    from scanbot.config import IcpSpec
+    from scanbot.estimators.refine import select_and_polish
+
+    info, obs = seen_from_above("pvc_tee")
+    model = make_estimator("ppf", "pvc_tee").model
+    turned = T_TRUE @ np.asarray(info.symmetries_discrete[0])
+    for bad, good in ((turned, T_TRUE), (T_TRUE, turned)):
+        for order in ([T_TRUE, turned], [turned, T_TRUE]):
+            ranked = select_and_polish(
+                order, obs.points_base, obs.normals_base, model, IcpSpec(), free_space=MarkedFreeSpace(bad)
+            )
+            assert np.allclose(ranked[0].T_base_obj[:3, :3], good[:3, :3], atol=0.01)

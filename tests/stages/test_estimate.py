@@ -121,3 +121,26 @@ def test_the_frames_a_scan_hands_out_while_capturing_are_those_it_reads_back(tmp
             for field in ("rgb", "depth_m", "mask", "joints_rad", "T_base_cam_gt"):
                 a, b = getattr(frame, field), getattr(again, field)
                 assert a.dtype == b.dtype and np.array_equal(a, b), field
+
+
+def test_the_clouds_carry_the_depth_images_they_came_from(scanned):
+    # free space needs each cloud's own images: a view's one, the reconstruction's keyframes at
+    # the camera poses ICP refined
+    from scanbot.perception.views import ViewSource
+
+    scenario, scan, rec = scanned
+    free = rec.cloud.free_space
+    steps = rec.reconstruction.steps
+    assert len(free.depth_near_m) == len(steps)
+    for depth, T_cam_base, step in zip(free.depth_near_m, free.T_cam_base, steps, strict=True):
+        assert depth.shape == rec.keyframes[step.index].depth_m.shape
+        np.testing.assert_allclose(T_cam_base @ step.T_base_cam_refined, np.eye(4), atol=1e-12)
+    views = ViewSource.of_scan(
+        scan,
+        T_tool_cam=rec.T_tool_cam,
+        segmentation=scenario.segmentation,
+        reconstruction=scenario.reconstruction,
+    )
+    view = views.view(scan.keyframes[0])
+    (T_cam_base,) = view.cloud.free_space.T_cam_base
+    np.testing.assert_allclose(T_cam_base @ view.T_base_cam, np.eye(4), atol=1e-12)
