@@ -10,7 +10,7 @@ from scanbot.config import ESTIMATOR_SPECS
 from scanbot.estimators import EstimatorContext, get_estimator_class, model_cloud
 from scanbot.evaluation.metrics import PoseErrors, pose_errors
 from scanbot.geometry.camera import Intrinsics
-from scanbot.geometry.se3 import make_T, so3_exp
+from scanbot.geometry.se3 import make_T, so3_exp, transform_points
 from scanbot.models import ModelInfo, get_model
 from scanbot.perception.views import ObjectCloud
 
@@ -41,3 +41,16 @@ def errors(T_est: np.ndarray, T_gt: np.ndarray, info: ModelInfo) -> PoseErrors:
 def perturb(T: np.ndarray, rng: np.random.Generator, *, mm: float, deg: float) -> np.ndarray:
     """T composed with a random motion of about ``mm`` / ``deg`` per axis (in T's frame)."""
     return T @ make_T(so3_exp(rng.normal(0, np.radians(deg), 3)), rng.normal(0, mm / 1000, 3))
+
+
+def posed_cloud(name: str, T_base_obj: np.ndarray, *, stride: int = 1, camera_base: np.ndarray | None = None):
+    """(ModelInfo, the model's surface samples (every ``stride``-th) placed at T_base_obj, noise
+    free); with ``camera_base``, only those facing that camera position."""
+    info = get_model(name)
+    model = model_cloud(info)
+    points = transform_points(T_base_obj, model.points[::stride])
+    normals = model.normals[::stride] @ T_base_obj[:3, :3].T
+    if camera_base is not None:
+        facing = ((camera_base - points) * normals).sum(1) > 0
+        points, normals = points[facing], normals[facing]
+    return info, cloud(points, normals)

@@ -28,7 +28,7 @@ from scanbot.config import PCASpec
 from scanbot.estimators.base import Estimate, Estimator, register
 from scanbot.estimators.refine import free_space_violation, icp_constraints, select_and_polish
 from scanbot.geometry.se3 import inv_T, make_T
-from scanbot.geometry.symmetry import axis_exchanges
+from scanbot.geometry.symmetry import axis_exchanges, eigenvalue_ratios, tied_axes
 from scanbot.perception.views import ObjectCloud
 
 UNDETERMINED = -1
@@ -87,11 +87,6 @@ def pca_frame(points: np.ndarray, tolerance: float) -> tuple[np.ndarray, tuple, 
     return make_T(table1_rotation(rx, ry, rz, *signs), mean), signs, eigval[order]
 
 
-def eigenvalue_ratios(eigval: np.ndarray) -> list[float]:
-    """lambda_2 / lambda_1 and lambda_3 / lambda_2 (1 = two axes the cloud cannot tell apart)."""
-    return [float(eigval[1] / max(eigval[0], 1e-300)), float(eigval[2] / max(eigval[1], 1e-300))]
-
-
 @register
 class PCAEstimator(Estimator):
     name = "pca"
@@ -114,7 +109,8 @@ class PCAEstimator(Estimator):
         # nearly equal eigenvalues (in the model or in the scene) leave the axis order to chance:
         # then every exchange of the tied axes is a hypothesis too, after Table 1's and its flips
         ratios = {"scene": eigenvalue_ratios(scene_eig), "model": eigenvalue_ratios(model_eig)}
-        tied = [max(ratios["scene"][k], ratios["model"][k]) >= spec.axis_ratio_threshold for k in (0, 1)]
+        scene_tied, model_tied = (tied_axes(e, spec.axis_ratio_threshold) for e in (scene_eig, model_eig))
+        tied = [a or b for a, b in zip(scene_tied, model_tied, strict=True)]
         for P in axis_exchanges(tied):
             if not np.allclose(np.abs(P), np.eye(3)):  # the sign cases are the flips above
                 coarse.append(T_base_scene @ make_T(P, np.zeros(3)) @ inv_T(T_obj_model))

@@ -88,9 +88,15 @@ def principal_axes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return make_T(R, mean), eigval[order]
 
 
+def eigenvalue_ratios(eigval: np.ndarray) -> list[float]:
+    """lambda_2 / lambda_1 and lambda_3 / lambda_2 of eigenvalues largest first (1 = two axes
+    the cloud cannot tell apart)."""
+    return [float(eigval[k + 1] / max(eigval[k], 1e-300)) for k in (0, 1)]
+
+
 def tied_axes(eigval: np.ndarray, threshold: float) -> list[bool]:
     """Whether principal axes 1-2 and 2-3 have eigenvalues within ``threshold`` (ratio)."""
-    return [bool(eigval[k + 1] / max(eigval[k], 1e-300) >= threshold) for k in (0, 1)]
+    return [r >= threshold for r in eigenvalue_ratios(eigval)]
 
 
 def near_symmetries(points: np.ndarray, threshold: float) -> list[np.ndarray]:

@@ -5,10 +5,8 @@ import numpy as np
 import pytest
 
 from scanbot.config import IcpSpec, PPFSpec
-from scanbot.estimators import model_cloud
-from scanbot.geometry.se3 import make_T, rpy_to_R, transform_points
-from scanbot.models import get_model
-from tests.helpers import cloud, errors, make_estimator
+from scanbot.geometry.se3 import make_T, rpy_to_R
+from tests.helpers import errors, make_estimator, posed_cloud
 
 NO_ICP = IcpSpec(enabled=False)
 T_TRUE = make_T(rpy_to_R(np.radians([10.0, -20.0, 140.0])), np.array([0.55, -0.02, 0.04]))
@@ -20,9 +18,7 @@ def cache(tmp_path, monkeypatch):
 
 
 def observed(name: str):
-    info = get_model(name)
-    model = model_cloud(info)
-    return info, cloud(transform_points(T_TRUE, model.points[::3]), model.normals[::3] @ T_TRUE[:3, :3].T)
+    return posed_cloud(name, T_TRUE, stride=3)
 
 
 @pytest.mark.parametrize("name", ["pvc_valve", "pvc_tee", "pvc_junction_box", "pvc_elbow"])

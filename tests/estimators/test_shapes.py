@@ -5,10 +5,9 @@ in test_line2d.py)."""
 import numpy as np
 import pytest
 
-from scanbot.estimators import model_cloud
-from scanbot.geometry.se3 import make_T, rpy_to_R, transform_points
+from scanbot.geometry.se3 import make_T, rpy_to_R
 from scanbot.models import get_model
-from tests.helpers import cloud, errors, make_estimator
+from tests.helpers import errors, make_estimator, posed_cloud
 
 T_TRUE = make_T(rpy_to_R(np.radians([4.0, -3.0, 25.0])), np.array([0.55, 0.0, 0.05]))
 CAMERA = np.array([0.55, -0.25, 0.45])  # above and in front, as the scan's arc starts
@@ -21,12 +20,7 @@ def cache(tmp_path, monkeypatch):
 
 def seen_from_above(name: str):
     """The model's surface samples facing the camera, in the base frame at T_TRUE."""
-    info = get_model(name)
-    model = model_cloud(info)
-    points = transform_points(T_TRUE, model.points)
-    normals = model.normals @ T_TRUE[:3, :3].T
-    facing = ((CAMERA - points) * normals).sum(1) > 0
-    return info, cloud(points[facing], normals[facing])
+    return posed_cloud(name, T_TRUE, camera_base=CAMERA)
 
 
 @pytest.mark.parametrize(("estimator", "name"), [("ppf", "can"), ("ppf", "freeform"), ("pca", "freeform")])
