@@ -55,7 +55,7 @@ def main() -> None:
     pts, face = trimesh.sample.sample_surface_even(mesh, args.model_points, seed=0)
     normals = orient_from_mean(np.asarray(pts), mesh.face_normals[face])
     model_pc = np.hstack([pts, normals]).astype(np.float32)
-    ours_model = ModelCloud(info, np.asarray(pts), normals, np.asarray(mesh.vertices))
+    ours_model = ModelCloud(info, np.asarray(pts), normals, np.asarray(mesh.vertices), float(mesh.area))
     done = reconstruction_in(scenario, args.work, rlog=None, progress=False)
     scan = done.scan
     T_gt = scan.T_base_obj_gt

@@ -5,7 +5,8 @@ that runs at import time (the config's rule factories such as ``at_least(2)``, f
 registries) is never run mutated: such mutants come out "survived" or "no tests" although a test
 would catch them. This pass runs pytest in ``mutants/`` with ``MUTANT_UNDER_TEST`` set before
 anything is imported, on the tests of the mutant's package (the current tests/, copied into mutants/ first), and records
-killed/survived.
+killed/survived, with the hash of the mutated function's source (mutmut's, from its .meta
+files): a result counts on resuming only while the function is unchanged.
 
     python scripts/mutation_recheck.py mutants/results.txt --out mutants/recheck.txt
     python scripts/mutation_recheck.py mutants/results.txt --out mutants/recheck.txt --modules 'scanbot.config.*'
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import fnmatch
 import hashlib
+import json
 import os
 import shutil
 import subprocess
@@ -53,6 +55,21 @@ def tests_for(mutant: str) -> list[str]:
     return ["tests"]
 
 
+def function_hashes() -> dict[str, str]:
+    """mutant name prefix (module.function) -> mutmut's hash of that function's source now."""
+    out = {}
+    for meta in (REPO / "mutants").rglob("*.py.meta"):
+        module = ".".join(meta.relative_to(REPO / "mutants").with_suffix("").with_suffix("").parts)
+        for func, digest in json.loads(meta.read_text()).get("hash_by_function_name", {}).items():
+            out[f"{module}.{func}"] = digest
+    return out
+
+
+def function_of(mutant: str) -> str:
+    """scanbot.fusion.means.x_karcher_mean__mutmut_3 -> scanbot.fusion.means.x_karcher_mean"""
+    return mutant.rsplit("__mutmut_", 1)[0]
+
+
 def recheck(mutant: str, timeout_s: float) -> str:
     env = dict(os.environ, MUTANT_UNDER_TEST=mutant, CI="1", MUJOCO_GL="egl")
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests_for(mutant)]
@@ -82,11 +99,13 @@ def main() -> int:
             and any(fnmatch.fnmatch(name, g) for g in args.modules.split(","))
         ):
             todo.append(name)
+    hashes = function_hashes()
     done = {}
-    if args.out.exists():  # resume
+    if args.out.exists():  # resume: the results of functions unchanged since
         for line in args.out.read_text().splitlines():
-            name, sep, state = line.rpartition(": ")
-            if sep:
+            name, sep, rest = line.rpartition(": ")
+            state, _, digest = rest.partition(" @")
+            if sep and digest and digest == hashes.get(function_of(name)):
                 done[name] = state
     todo = [n for n in todo if n not in done]
     if tree_digest(REPO / "tests") != tree_digest(REPO / "mutants" / "tests"):  # judge with today's tests
@@ -97,7 +116,7 @@ def main() -> int:
         for i, (name, state) in enumerate(
             zip(todo, pool.map(lambda n: recheck(n, args.timeout_s), todo), strict=True), 1
         ):
-            out.write(f"{name}: {state}\n")
+            out.write(f"{name}: {state} @{hashes.get(function_of(name), '')}\n")
             out.flush()
             print(f"{i}/{len(todo)} {name}: {state}", flush=True)
     return 0

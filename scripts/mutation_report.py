@@ -1,6 +1,9 @@
 """The mutation score from `mutmut results --all true`, per module and in all, with the surviving
 mutants. Survivors listed in docs/mutation_equivalents.txt (``mutant_name: why``) are equivalent
-mutants (no test can tell them from the original) and leave the score's denominator.
+mutants (no test can tell them from the original) and leave the score's denominator. Both the
+equivalents (``mutant_name @hash: why``) and the recheck's results carry the hash of the mutated
+function's source when they were judged, and count only while it is unchanged: a mutant number
+names another change once its function is edited.
 
     python scripts/mutation_report.py mutants/results.txt [--recheck mutants/recheck.txt] [--diffs]
 
@@ -18,19 +21,27 @@ import sys
 from collections import Counter, defaultdict
 from pathlib import Path
 
+from mutation_recheck import function_hashes, function_of
+
 REPO = Path(__file__).resolve().parent.parent
 EQUIVALENTS = REPO / "docs" / "mutation_equivalents.txt"
 KILLED = {"killed", "timeout", "caught by type check"}
 
 
-def equivalents() -> dict[str, str]:
-    out = {}
+def equivalents(hashes: dict[str, str]) -> tuple[dict[str, str], list[str]]:
+    """The accepted equivalents whose function is unchanged since, and the names of those whose
+    function has changed (to be judged again)."""
+    out, stale = {}, []
     if EQUIVALENTS.exists():
         for line in EQUIVALENTS.read_text().splitlines():
             if line.strip() and not line.startswith("#"):
-                name, _, why = line.partition(":")
-                out[name.strip()] = why.strip()
-    return out
+                head, _, why = line.partition(": ")
+                name, _, digest = head.strip().partition(" @")
+                if digest and digest == hashes.get(function_of(name)):
+                    out[name] = why.strip()
+                else:
+                    stale.append(name)
+    return out, stale
 
 
 def still_exists(mutant: str) -> bool:
@@ -58,13 +69,15 @@ def main() -> int:
     ap.add_argument("--recheck", type=Path, help="scripts/mutation_recheck.py's output (overrides)")
     ap.add_argument("--diffs", action="store_true", help="show each survivor's diff (mutmut show)")
     args = ap.parse_args()
+    hashes = function_hashes()
     status = {}
     for path in [args.results] + ([args.recheck] if args.recheck and args.recheck.exists() else []):
         for line in path.read_text().splitlines():
-            name, sep, state = line.strip().rpartition(": ")
-            if sep:
+            name, sep, rest = line.strip().rpartition(": ")
+            state, _, digest = rest.partition(" @")
+            if sep and (path == args.results or digest == hashes.get(function_of(name))):
                 status[name] = state
-    accepted = equivalents()
+    accepted, stale = equivalents(hashes)
     per_module: dict[str, Counter] = defaultdict(Counter)
     survivors = []
     for name, state in sorted(status.items()):
@@ -95,6 +108,9 @@ def main() -> int:
         f"{'all':40s} {total['killed']:7d} {total['survived']:9d} {total['equivalent']:11d} "
         f"{score(total['killed'], tested)} {total['not run']:8d}"
     )
+    if stale:
+        print(f"\n{len(stale)} accepted equivalents whose function changed since (judge them again):")
+        print("".join(f"  {name}\n" for name in stale), end="")
     if survivors:
         print(f"\n{len(survivors)} surviving mutants (not accepted as equivalent):")
         for name, state in survivors:

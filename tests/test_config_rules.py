@@ -163,6 +163,7 @@ INVALID.update(
         "estimators.pca.sign_tolerance": [-0.02],
         "estimators.pca.flips": ["some"],
         "estimators.pca.axis_ratio_threshold": [0.0, 1.5, -0.2],
+        "estimators.pca.visible_iterations": [-1, 1.5, "four"],
         "estimators.ppf.sampling_fraction": [0.0, 1.5],
         "estimators.ppf.angle_bins": [0, 2.5],
         "estimators.ppf.alpha_bins": [0],

@@ -48,6 +48,8 @@ class PCASpec:
     # eigenvalue ratio from which two PCA axes count as tied (their exchanges become candidates);
     # 1: never. The PVC parts' models have ratios <= 0.52, a 70 x 66 x 62 mm box 0.89-0.92
     axis_ratio_threshold: float = param(0.75, within(0, 1, open_lo=True))
+    # re-fits of each candidate to the model part the cameras see at its pose (0: the paper's PCA)
+    visible_iterations: int = param(4, at_least(0))
     icp: IcpSpec = IcpSpec()
 
 

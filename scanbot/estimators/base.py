@@ -38,6 +38,7 @@ class ModelCloud:
     points: np.ndarray  # (M, 3)
     normals: np.ndarray  # (M, 3)
     vertices: np.ndarray  # mesh vertices, for the metrics
+    area_m2: float = 0.0  # the mesh's surface area (0: unknown)
 
 
 _MODEL_CLOUDS: dict[tuple[str, float], ModelCloud] = {}
@@ -51,7 +52,11 @@ def model_cloud(info: ModelInfo, spacing_m: float = 0.0015) -> ModelCloud:
         count = int(min(max(float(mesh.area) / spacing_m**2, 500), 50000))
         points, face = trimesh.sample.sample_surface_even(mesh, count, seed=0)
         _MODEL_CLOUDS[key] = ModelCloud(
-            info, np.asarray(points), np.asarray(mesh.face_normals[face]), np.asarray(mesh.vertices)
+            info,
+            np.asarray(points),
+            np.asarray(mesh.face_normals[face]),
+            np.asarray(mesh.vertices),
+            float(mesh.area),
         )
     return _MODEL_CLOUDS[key]
 

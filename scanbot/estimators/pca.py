@@ -17,6 +17,11 @@ When two eigenvalues are nearly equal (lambda_(i+1) / lambda_i >= ``axis_ratio_t
 model or in the scene: a box with nearly equal sides, a can's cross-section), their axes' order
 is chance, and every proper exchange of the tied axes (up to the 24 of the octahedral group) is
 a candidate too.
+A partial view's principal axes are those of the part it saw, not the model's: the valve seen from
+above has its axes 40-50 degrees from the whole model's, beyond ICP's reach. With the cloud's
+depth images at hand, each candidate is also re-fitted ``visible_iterations`` times to the part of
+the model those cameras would see at its pose (``FreeSpace.visible``), and the re-fitted poses
+of Table 1's and its flips are candidates too (before the exchanges of tied axes).
 Parameters: the scenario's ``estimators.pca`` (scanbot.config.PCASpec).
 """
 
@@ -26,12 +31,14 @@ import numpy as np
 
 from scanbot.config import PCASpec
 from scanbot.estimators.base import Estimate, Estimator, register
-from scanbot.estimators.refine import free_space_violation, icp_constraints, select_and_polish
+from scanbot.estimators.refine import distinct_poses, free_space_violation, icp_constraints, select_and_polish
 from scanbot.geometry.se3 import inv_T, make_T
-from scanbot.geometry.symmetry import axis_exchanges, eigenvalue_ratios, tied_axes
+from scanbot.geometry.symmetry import axis_exchanges, eigenvalue_ratios, principal_axes, tied_axes
 from scanbot.perception.views import ObjectCloud
 
 UNDETERMINED = -1
+OCTAHEDRAL = axis_exchanges([True, True])  # the 24 proper signed permutations of three axes
+SEEN_PART_SAMPLES = 3000  # model points the seen part is judged on
 
 
 def get_sign_pca(r: np.ndarray, points_centred: np.ndarray, tolerance: float) -> np.ndarray | int:
@@ -87,6 +94,33 @@ def pca_frame(points: np.ndarray, tolerance: float) -> tuple[np.ndarray, tuple, 
     return make_T(table1_rotation(rx, ry, rz, *signs), mean), signs, eigval[order]
 
 
+def fit_to_seen_part(
+    T_base_obj: np.ndarray,
+    cloud: ObjectCloud,
+    model_points: np.ndarray,
+    model_normals: np.ndarray,
+    spacing_m: float,
+    iterations: int,
+) -> np.ndarray:
+    """T_base_obj re-fitted ``iterations`` times so that the PCA frame of the model part the
+    cloud's cameras see at the pose (centroid and axes) lands on the cloud's: each time the
+    signed axis permutation nearest to the current rotation is kept, so the pose moves by the
+    part's shape, not by the axes' order or signs. ``spacing_m``: the model samples' spacing."""
+    T_base_scene, _ = principal_axes(cloud.points_base)
+    R_scene = T_base_scene[:3, :3]
+    T = T_base_obj
+    for _ in range(iterations):
+        seen = cloud.free_space.visible(T, model_points, model_normals, 2 * spacing_m)
+        if seen.sum() < PCAEstimator.min_points:
+            break
+        T_obj_part, _ = principal_axes(model_points[seen])
+        R_part = T_obj_part[:3, :3]
+        G = min(OCTAHEDRAL, key=lambda G: float(np.linalg.norm(R_scene @ G @ R_part.T - T[:3, :3])))
+        R = R_scene @ G @ R_part.T
+        T = make_T(R, T_base_scene[:3, 3] - R @ T_obj_part[:3, 3])
+    return T
+
+
 @register
 class PCAEstimator(Estimator):
     name = "pca"
@@ -106,6 +140,18 @@ class PCAEstimator(Estimator):
             flip = np.diag([-1.0, -1.0, -1.0, 1.0])
             flip[axis, axis] = 1.0  # a half turn about ``axis`` flips the other two
             coarse.append(T_base_scene @ flip @ inv_T(T_obj_model))
+        if spec.visible_iterations and cloud.free_space is not None:
+            # Table 1's pose and its flips re-fitted to the part of the model the cameras see (an
+            # exchange of tied axes starts from axes the re-fit can swap anyway)
+            pick = np.linspace(0, len(model.points) - 1, min(SEEN_PART_SAMPLES, len(model.points))).astype(
+                int
+            )
+            P, N = model.points[pick], model.normals[pick]
+            spacing_m = np.sqrt(model.area_m2 / len(pick))
+            refits = [fit_to_seen_part(T, cloud, P, N, spacing_m, spec.visible_iterations) for T in coarse]
+            # re-fits often land on the same pose: one ICP each for the distinct ones
+            poses = coarse + refits
+            coarse += [poses[i] for i in distinct_poses(poses, model) if i >= len(coarse)]
         # nearly equal eigenvalues (in the model or in the scene) leave the axis order to chance:
         # then every exchange of the tied axes is a hypothesis too, after Table 1's and its flips
         ratios = {"scene": eigenvalue_ratios(scene_eig), "model": eigenvalue_ratios(model_eig)}

@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from scanbot.config import IcpSpec
 from scanbot.estimators.base import ModelCloud
-from scanbot.geometry.se3 import inv_T, make_T, so3_exp
+from scanbot.geometry.se3 import inv_T, make_T, rotation_distances, so3_exp
 from scanbot.geometry.symmetry import near_symmetries
 from scanbot.perception.freespace import FreeSpace
 
@@ -26,9 +26,8 @@ _TREES: dict[int, tuple[ModelCloud, cKDTree]] = {}
 MAX_STEP_RAD = np.radians(10.0)
 NORMAL_WEIGHT_M = 0.02  # a normal 60 degrees off counts like 2 cm of distance
 RESEED_MIN_GAIN = 0.005  # fitness a near-symmetric turn must gain over the winner (the carton's: 0.019)
-# free-space violations closer than this are noise (every carton hypothesis sees 0.1-0.2 % of its
-# surface seen through); a junction box turned wrong shows 1 % or more, the right one 0.01 %
-VIOLATION_STEP = 0.005
+DISTINCT_DEG = 5.0  # turned candidates closer than this (and DISTINCT_FRACTION) are one pose
+DISTINCT_FRACTION = 0.02
 
 
 def _tree(model: ModelCloud) -> cKDTree:
@@ -151,9 +150,10 @@ def select_and_polish(
     free_space: FreeSpace | None = None,
 ) -> list[Refined]:
     """Refine each candidate with a quick coarse-to-fine ICP on ``icp.quick_points`` points, rank
-    them by fitness, then (with ``free_space``, the cloud's depth images) by how much of their
-    seen side the images saw through, then by residual, and polish the winner with a fine ICP on
-    up to ``icp.fine_points``. With ``good_fitness``, stop trying candidates once one fits that
+    them by fitness less (with ``free_space``, the cloud's depth images) the share of their seen
+    side the images saw through, then by residual, and polish the winner with a fine ICP on up
+    to ``icp.fine_points``. Both shares count alike: a junction box turned a quarter fits every
+    point (1.000) but 1 % of it is seen through; the right pose fits 0.998 and 0.01 %. With ``good_fitness``, stop trying candidates once one fits that
     well. A model with near-symmetries (nearly equal principal axes) has the winner tried again
     turned by each of them. Returns the refined candidates, best first."""
     d = model.info.diameter_m
@@ -196,8 +196,8 @@ def select_and_polish(
             seen_through[key] = free_space.violation(r.T_base_obj, model.points, model.normals)
         return seen_through[key]
 
-    def rank(r: Refined) -> tuple[float, int, float]:
-        return (-round(r.fitness, 3), int(violation(r) / VIOLATION_STEP), r.rmse_m)
+    def rank(r: Refined) -> tuple[float, float]:
+        return (-round(r.fitness - violation(r), 3), r.rmse_m)
 
     quick = []
     for T in candidates:
@@ -210,17 +210,18 @@ def select_and_polish(
     if near:
         # a box with nearly equal sides fits nearly as well turned a quarter, and ICP does not
         # leave such a minimum: each turn of the winner is refined too (it starts close: the
-        # last, shortest reach only), the best three finely (200 points cannot tell them apart:
-        # fitness 0.974 against 0.993 on 2000), and the best fit wins
+        # last, shortest reach only), and each distinct pose they reach finely (200 points
+        # cannot tell them apart: fitness 0.974 against 0.993 on 2000), and the best fit wins
         start, reach = best.T_base_obj_coarse, icp.coarse_fractions[-1:]
         turned = sorted(
             (Refined(*quick_icp(best.T_base_obj @ S, reach), start, True) for S in near), key=rank
         )
-        polished = [Refined(*fine_icp(r.T_base_obj), start, True) for r in turned[:3]]
+        distinct = distinct_poses([r.T_base_obj for r in turned], model)
+        polished = [Refined(*fine_icp(turned[i].T_base_obj), start, True) for i in distinct]
         better = min(polished, key=rank)
         # a fitness tie is no evidence (the junction box's square shell fits turned a quarter as
         # well, 1.000 both ways): without depth images to break it, a turn wins only by fitting
-        # RESEED_MIN_GAIN more of the points; with them, free space decides ties
+        # RESEED_MIN_GAIN more of the points; with them, the rank with free space decides
         if (
             (rank(better) < rank(best))
             if free_space is not None
@@ -228,6 +229,26 @@ def select_and_polish(
         ):
             best = better
     return [best, *quick[1:]]
+
+
+def distinct_poses(poses: list[np.ndarray], model: ModelCloud) -> list[int]:
+    """The indices of the first of each group of poses T_base_obj within DISTINCT_DEG and
+    DISTINCT_FRACTION of the diameter of each other, modulo the model's declared symmetries (the
+    turns of a box converge on a few poses, each reached in its symmetric versions)."""
+    symmetries = np.asarray(model.info.symmetries(), float)
+    reach_m = DISTINCT_FRACTION * model.info.diameter_m
+    kept: list[int] = []
+    for i, T in enumerate(poses):
+        for k in kept:
+            versions = poses[k][None] @ symmetries
+            close = (rotation_distances(T[:3, :3], versions[:, :3, :3]) <= np.radians(DISTINCT_DEG)) & (
+                np.linalg.norm(versions[:, :3, 3] - T[:3, 3], axis=1) <= reach_m
+            )
+            if close.any():
+                break
+        else:
+            kept.append(i)
+    return kept
 
 
 def icp_constraints(points_base: np.ndarray, normals_base: np.ndarray) -> dict:

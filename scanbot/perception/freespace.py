@@ -16,6 +16,11 @@ import numpy as np
 NEAR_WINDOW_PX = 5  # a model point is compared with the nearest depth within 2 px: silhouettes
 MARGIN_M = 0.005  # in front of the measured surface by more than this: seen through (4 sigma at 0.45 m)
 MODEL_SAMPLES = 1500
+# surfaces seen at more than 75 degrees from their normal are not judged: their depth is the
+# background's at a silhouette, or dropped (the right pose of a box shows 20-60 % of its
+# grazing side faces "seen through", and nearly nothing elsewhere)
+MIN_INCIDENCE_COS = np.cos(np.radians(75.0))
+VISIBLE_DEPTH_M = 0.003  # behind the cell's nearest model point by up to this: still seen
 
 
 def nearest_depth(depth_m: np.ndarray, window_px: int = NEAR_WINDOW_PX) -> np.ndarray:
@@ -48,7 +53,7 @@ class FreeSpace:
 
     def violation(self, T_base_obj: np.ndarray, points_obj: np.ndarray, normals_obj: np.ndarray) -> float:
         """The share of the model's camera-facing surface samples (inside an image, with a
-        measurement there) that lie more than MARGIN_M in front of the measured depth, over all
+        measurement there, seen within 75 degrees of their normal) that lie more than MARGIN_M in front of the measured depth, over all
         images."""
         pick = np.linspace(0, len(points_obj) - 1, min(MODEL_SAMPLES, len(points_obj))).astype(int)
         P, N = points_obj[pick], normals_obj[pick]
@@ -57,7 +62,7 @@ class FreeSpace:
         for depth, T_cam_base in zip(self.depth_near_m, self.T_cam_base, strict=True):
             T = T_cam_base @ T_base_obj
             p = P @ T[:3, :3].T + T[:3, 3]
-            facing = ((N @ T[:3, :3].T) * p).sum(1) < 0
+            facing = -((N @ T[:3, :3].T) * p).sum(1) > MIN_INCIDENCE_COS * np.linalg.norm(p, axis=1)
             z = np.where(p[:, 2] > 1e-6, p[:, 2], np.inf)
             u = np.rint(p[:, 0] / z * fx + cx).astype(int)
             v = np.rint(p[:, 1] / z * fy + cy).astype(int)
@@ -69,3 +74,33 @@ class FreeSpace:
             counted += int(valid.sum())
             seen_through += int((valid & (p[:, 2] < measured - MARGIN_M)).sum())
         return seen_through / counted if counted else 0.0
+
+    def visible(
+        self, T_base_obj: np.ndarray, points_obj: np.ndarray, normals_obj: np.ndarray, cell_m: float
+    ) -> np.ndarray:
+        """Which model points (N,) bool these cameras would see at this pose: facing a camera,
+        inside its image and, within VISIBLE_DEPTH_M, the nearest model point of their image
+        cell (the model occluding itself; the table and the clutter are not modelled). A cell
+        spans ``cell_m`` at the points' median depth: about twice the samples' spacing, so that
+        a front surface covers every cell it crosses and hides what lies behind it."""
+        fx, fy, cx, cy = self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2]
+        seen = np.zeros(len(points_obj), bool)
+        for depth, T_cam_base in zip(self.depth_near_m, self.T_cam_base, strict=True):
+            T = T_cam_base @ T_base_obj
+            p = points_obj @ T[:3, :3].T + T[:3, 3]
+            facing = ((normals_obj @ T[:3, :3].T) * p).sum(1) < 0
+            z = np.where(p[:, 2] > 1e-6, p[:, 2], np.inf)
+            front = z[np.isfinite(z)]
+            if not len(front):
+                continue
+            cell_px = max(1.0, cell_m * fx / float(np.median(front)))
+            u = np.floor((p[:, 0] / z * fx + cx) / cell_px)
+            v = np.floor((p[:, 1] / z * fy + cy) / cell_px)
+            h, w = (int(n // cell_px) + 1 for n in depth.shape)
+            inside = facing & np.isfinite(z) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+            idx = np.nonzero(inside)[0]
+            cell = (v[idx] * w + u[idx]).astype(np.int64)
+            nearest = np.full(h * w, np.inf)
+            np.minimum.at(nearest, cell, z[idx])
+            seen[idx[z[idx] <= nearest[cell] + VISIBLE_DEPTH_M]] = True
+        return seen

@@ -5,11 +5,16 @@ import itertools
 import numpy as np
 import pytest
 
+from scanbot.config import ReconstructionSpec
 from scanbot.estimators import model_cloud
-from scanbot.estimators.pca import UNDETERMINED, get_sign_pca, pca_frame, table1_rotation
-from scanbot.geometry.se3 import make_T, rpy_to_R, transform_points
+from scanbot.estimators.pca import UNDETERMINED, fit_to_seen_part, get_sign_pca, pca_frame, table1_rotation
+from scanbot.geometry.se3 import inv_T, look_at, make_T, rpy_to_R, transform_points
 from scanbot.models import get_model
-from tests.helpers import cloud, errors, make_estimator
+from scanbot.perception.freespace import FreeSpace
+from scanbot.perception.reconstruct import _frame_cloud
+from scanbot.perception.views import ObjectCloud
+from tests.estimators.test_line2d import INTR, render
+from tests.helpers import CONTEXT, cloud, errors, make_estimator
 
 U = UNDETERMINED
 
@@ -117,3 +122,67 @@ def test_pca_details_and_candidates_per_flip_mode(flips):
     assert r["icp_fitness"] == refined.candidates[0][1] > 0.9
     assert 0.1 < r["icp_rmse_mm"] < 0.4  # millimetres: the 0.2 mm of noise
     np.testing.assert_allclose(r["T_base_obj_coarse"], coarse.candidates[0][0])
+
+
+VALVE_T = make_T(rpy_to_R(np.radians([0.0, 0.0, 25.0])), np.array([0.55, 0.0, 0.0415]))  # on the table
+
+
+def _seen_by_cameras(name: str, T_base_obj: np.ndarray, T_base_cams: list[np.ndarray]):
+    """(ModelInfo, the ObjectCloud of the object rendered by MuJoCo from each camera, back-projected
+    into the base frame with camera-facing normals, and the depth images as its free space)."""
+    info = get_model(name)
+    points, normals, depths = [], [], []
+    for T_base_cam in T_base_cams:
+        _, depth = render(info, inv_T(T_base_obj) @ T_base_cam)
+        pcd = _frame_cloud(
+            transform_points(T_base_cam, INTR.depth_to_points(depth)), T_base_cam[:3, 3], ReconstructionSpec()
+        )
+        points.append(np.asarray(pcd.points))
+        normals.append(np.asarray(pcd.normals))
+        depths.append(depth)
+    free = FreeSpace.of_images(depths, T_base_cams, INTR.K)
+    return info, ObjectCloud(np.vstack(points), np.vstack(normals), list(range(len(depths))), free)
+
+
+def test_pca_refits_the_model_to_its_seen_part():
+    # the valve seen by three cameras along an arc in front of it, 0.4 m above, as the scan's
+    # keyframes: the principal axes of its seen part are 40-50 degrees from the whole model's,
+    # beyond ICP's reach, and the paper's PCA ends 140 degrees off; fitted to the part the
+    # cameras see, one candidate starts within reach and wins
+    arc = ((-0.2, -0.2, 0.4), (0.0, -0.28, 0.4), (0.2, -0.2, 0.4))
+    cams = [look_at(VALVE_T[:3, 3] + np.array(offset), VALVE_T[:3, 3]) for offset in arc]
+    info, obs = _seen_by_cameras("pvc_valve", VALVE_T, cams)
+    paper = errors(
+        make_estimator("pca", "pvc_valve", visible_iterations=0).estimate_cloud(obs).best, VALVE_T, info
+    )
+    refit = errors(make_estimator("pca", "pvc_valve").estimate_cloud(obs).best, VALVE_T, info)
+    assert paper.rot_err_deg > 20.0, paper
+    assert refit.rot_err_deg < 1.0 and refit.trans_err_mm < 1.0, refit
+
+
+def test_fitting_to_the_seen_part_keeps_a_pose_whose_seen_part_is_the_cloud():
+    # the cloud is exactly the model's part visible at the truth: the truth is a fixed point
+    info = get_model("pvc_valve")
+    model = model_cloud(info)
+    T_base_obj = VALVE_T
+    cam = look_at(T_base_obj[:3, 3] + np.array([0.0, -0.3, 0.35]), T_base_obj[:3, 3])
+    free = FreeSpace.of_images([np.full((240, 320), 0.5, np.float32)], [cam], CONTEXT.intrinsics.K)
+    spacing_m = np.sqrt(model.area_m2 / len(model.points))
+    seen = free.visible(T_base_obj, model.points, model.normals, 2 * spacing_m)
+    obs = ObjectCloud(
+        transform_points(T_base_obj, model.points[seen]),
+        model.normals[seen] @ T_base_obj[:3, :3].T,
+        [0],
+        free,
+    )
+    T = fit_to_seen_part(T_base_obj, obs, model.points, model.normals, spacing_m, iterations=3)
+    assert np.allclose(T, T_base_obj, atol=1e-9)
+    # a pose 8 degrees off moves toward the truth
+    T_off = T_base_obj @ make_T(rpy_to_R(np.radians([0.0, 8.0, 0.0])), np.zeros(3))
+    start = errors(T_off, T_base_obj, info).rot_err_deg
+    assert (
+        errors(
+            fit_to_seen_part(T_off, obs, model.points, model.normals, spacing_m, 3), T_base_obj, info
+        ).rot_err_deg
+        < start / 2
+    )

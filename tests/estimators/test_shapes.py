@@ -124,3 +124,17 @@ def test_free_space_decides_between_equally_fitting_candidates():
                 order, obs.points_base, obs.normals_base, model, IcpSpec(), free_space=MarkedFreeSpace(bad)
             )
             assert np.allclose(ranked[0].T_base_obj[:3, :3], good[:3, :3], atol=0.01)
+
+
+def test_distinct_poses_are_counted_modulo_the_declared_symmetries():
+    from scanbot.estimators.refine import DISTINCT_DEG, distinct_poses
+
+    info = get_model("pvc_tee")
+    model = make_estimator("ppf", "pvc_tee").model
+    S = np.asarray(info.symmetries_discrete[0])
+    near = T_TRUE @ make_T(rpy_to_R(np.radians([0.0, 0.0, 0.8 * DISTINCT_DEG])), np.zeros(3))
+    far = T_TRUE @ make_T(rpy_to_R(np.radians([0.0, 0.0, 1.5 * DISTINCT_DEG])), np.zeros(3))
+    shifted = T_TRUE @ make_T(np.eye(3), np.array([0.0, 0.0, 0.03 * info.diameter_m]))
+    poses = [T_TRUE, T_TRUE @ S, near, far, shifted]
+    # the symmetric version and the one within DISTINCT_DEG join the truth
+    assert distinct_poses(poses, model) == [0, 3, 4]

@@ -56,3 +56,34 @@ def test_the_nearest_depth_forgives_two_pixels_at_a_silhouette_but_not_a_dropout
     near = nearest_depth(depth)
     assert near[0, 8] == np.float32(0.45) and near[0, 7] == np.float32(0.6)  # 2 px reach
     assert near[5, 3] == 0.0  # no measurement there: unknown, not the neighbours' table
+
+
+def test_visible_keeps_the_front_plate_and_drops_the_one_it_hides():
+    # two parallel plates 2 cm apart, seen from above: the lower one is hidden where the upper
+    # one covers it, and seen where it sticks out; points facing away are never seen
+    top, up = square()
+    low = top.copy()
+    low[:, 2] -= 0.02
+    low[:, 0] += 0.03  # 1 cm of it under the top plate, 3 cm beyond
+    points, normals = np.vstack([top, low]), np.vstack([up, up])
+    free = FreeSpace.of_images([table_seen()], [CAMERA], INTR.K)
+    seen = free.visible(np.eye(4), points, normals, cell_m=0.004)
+    assert seen[: len(top)].all()
+    low_seen = seen[len(top) :]
+    # the lower plate's points under the upper one (x <= 0.02 - a cell) are hidden, the rest seen
+    under = low[:, 0] < 0.02 - 0.004
+    beyond = low[:, 0] > 0.02 + 0.004
+    assert not low_seen[under].any() and low_seen[beyond].all()
+    assert not free.visible(np.eye(4), top, -up, cell_m=0.004).any()  # turned away
+
+
+def test_surfaces_seen_at_grazing_angles_are_not_judged():
+    # a patch floating 3 cm above the table is seen through when it faces the camera within
+    # 75 degrees, and not judged beyond (a silhouette's depth is the background's)
+    points, normals = square(0.01, 5)
+    free = FreeSpace.of_images([table_seen()], [CAMERA], INTR.K)
+    floating = make_T(np.eye(3), np.array([0.0, 0.0, 0.03]))
+    for tilt_deg, judged in ((60.0, True), (80.0, False)):
+        tilt = np.radians(tilt_deg)
+        n = np.tile([np.sin(tilt), 0.0, np.cos(tilt)], (len(points), 1))  # camera straight above
+        assert free.violation(floating, points, n) == (1.0 if judged else 0.0), tilt_deg
