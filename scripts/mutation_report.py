@@ -1,9 +1,9 @@
 """The mutation score from `mutmut results --all true`, per module and in all, with the surviving
-mutants. Survivors listed in docs/mutation_equivalents.txt (``mutant_name: why``) are equivalent
-mutants (no test can tell them from the original) and leave the score's denominator. Both the
-equivalents (``mutant_name @hash: why``) and the recheck's results carry the hash of the mutated
-function's source when they were judged, and count only while it is unchanged: a mutant number
-names another change once its function is edited.
+mutants. Survivors listed in docs/mutation_equivalents.txt (``mutant_name @hash: why``) are
+equivalent mutants (no test can tell them from the original) and leave the score's denominator.
+Both the equivalents and the recheck's results carry the hash of the mutated function's source
+when they were judged, and count only while it is unchanged: a mutant number names another
+change once its function is edited.
 
     python scripts/mutation_report.py mutants/results.txt [--recheck mutants/recheck.txt] [--diffs]
 

@@ -153,9 +153,10 @@ def select_and_polish(
     them by fitness less (with ``free_space``, the cloud's depth images) the share of their seen
     side the images saw through, then by residual, and polish the winner with a fine ICP on up
     to ``icp.fine_points``. Both shares count alike: a junction box turned a quarter fits every
-    point (1.000) but 1 % of it is seen through; the right pose fits 0.998 and 0.01 %. With ``good_fitness``, stop trying candidates once one fits that
-    well. A model with near-symmetries (nearly equal principal axes) has the winner tried again
-    turned by each of them. Returns the refined candidates, best first."""
+    point (1.000) but 1 % of it is seen through; the right pose fits 0.998 and 0.01 %. With
+    ``good_fitness``, stop trying candidates once one fits that well. A model with
+    near-symmetries (nearly equal principal axes) has the winner tried again turned by each of
+    them. Returns the refined candidates, best first."""
     d = model.info.diameter_m
     common = {"inlier_ratio": icp.inlier_ratio, "max_normal_angle_deg": icp.max_normal_angle_deg}
 

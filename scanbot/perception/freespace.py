@@ -53,8 +53,8 @@ class FreeSpace:
 
     def violation(self, T_base_obj: np.ndarray, points_obj: np.ndarray, normals_obj: np.ndarray) -> float:
         """The share of the model's camera-facing surface samples (inside an image, with a
-        measurement there, seen within 75 degrees of their normal) that lie more than MARGIN_M in front of the measured depth, over all
-        images."""
+        measurement there, seen within 75 degrees of their normal) that lie more than MARGIN_M
+        in front of the measured depth, over all images."""
         pick = np.linspace(0, len(points_obj) - 1, min(MODEL_SAMPLES, len(points_obj))).astype(int)
         P, N = points_obj[pick], normals_obj[pick]
         fx, fy, cx, cy = self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2]
