@@ -38,7 +38,7 @@ class ModelCloud:
     points: np.ndarray  # (M, 3)
     normals: np.ndarray  # (M, 3)
     vertices: np.ndarray  # mesh vertices, for the metrics
-    area_m2: float = 0.0  # the mesh's surface area (0: unknown)
+    area_m2: float  # the mesh's surface area (the samples' spacing follows from it)
 
 
 _MODEL_CLOUDS: dict[tuple[str, float], ModelCloud] = {}
