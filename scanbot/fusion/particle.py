@@ -13,6 +13,13 @@ S_j = sigma^2 / w_j I (a less similar match is less certain). After weighting, k
 are resampled (systematic) and k_a are drawn from the current observations, so the filter does
 not degenerate. The filter has converged when the particles' spread falls below the thresholds;
 the frame count until then is reported (paper 004: about five).
+
+The object stands still in the base frame, so a pose's evidence is the product of eq. (7) over
+every frame so far, and the particles are weighed by that, not by the last frame's alone: with
+the last frame's alone, the belief follows whichever pose its latest frames agree on (LINE-2D on
+the elbow: one wrong pose 65-70 deg off wins the first frame and the last four, and the filter
+ended there in 20 of 20 trials). An observation counts as its symmetric copy nearest the pose,
+and one beyond the validation gate as at the gate.
 """
 
 from __future__ import annotations
@@ -26,7 +33,8 @@ from scanbot.geometry.se3 import make_T, norms, so3_exp_batch, so3_log_batch
 from scanbot.geometry.symmetry import align_to_symmetric
 
 # validation gate: the chi-square 99.9 % quantile for 12 degrees of freedom (four points x three
-# coordinates); an observation beyond it from every particle does not update the weights
+# coordinates); an observation beyond it counts as at it, so a frame beyond it from every particle
+# does not change the weights
 GATE_M2 = 32.91
 
 
@@ -43,6 +51,41 @@ def _perturb(
 def _stack(poses: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     T = np.asarray(poses, float).reshape(-1, 4, 4)
     return T[:, :3, :3].copy(), T[:, :3, 3].copy()
+
+
+class FrameEvidence:
+    """Every frame's observations so far, and the log of eq. (7)'s likelihood of each frame at a
+    pose, summed over the frames. An observation of a symmetric object counts as its symmetric
+    copy nearest the pose (the designated points are not symmetric), and one beyond the gate as
+    at the gate: a frame that no pose explains says nothing about any."""
+
+    def __init__(self, P_t: np.ndarray, symmetries: list[np.ndarray], sigma_m: float) -> None:
+        S = np.asarray(symmetries, float).reshape(-1, 4, 4)
+        self.P_s = S[:, :3, :3] @ P_t + S[:, :3, 3:]  # (s, 3, 4): the points of each symmetric copy
+        self.sigma = sigma_m
+        self.points: list[np.ndarray] = []  # per frame (m, s, 12), base frame
+        self.weights: list[np.ndarray] = []  # per frame (m,)
+
+    def add(self, observations: list[tuple[np.ndarray, float]]) -> None:
+        R, t = _stack([T for T, _ in observations])
+        pts = R[:, None] @ self.P_s[None] + t[:, None, :, None]  # (m, s, 3, 4)
+        self.points.append(pts.reshape(len(R), len(self.P_s), 12))
+        self.weights.append(np.array([max(s, 1e-6) for _, s in observations]))
+
+    def log_likelihood(self, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """The log evidence (k,) of every frame so far at each pose (rotations (k, 3, 3),
+        translations (k, 3))."""
+        X = (R @ self.P_s[0] + t[:, :, None]).reshape(len(R), 12)
+        origin = t.mean(0)  # differences of squares stay exact to ~1e-12 m^2 near the object
+        X = X - np.repeat(origin, 4)
+        B = np.concatenate(self.points) - np.repeat(origin, 4)  # (N, s, 12)
+        w = np.concatenate(self.weights)
+        cross = (X @ B.reshape(-1, 12).T).reshape(len(X), *B.shape[:2])
+        d2 = (X**2).sum(1)[:, None, None] + (B**2).sum(2)[None] - 2 * cross
+        m2 = np.minimum(np.maximum(d2.min(axis=2), 0.0) * w / self.sigma**2, GATE_M2)
+        like = w * np.exp(-0.5 * m2)  # (k, N)
+        starts = np.cumsum([0] + [len(x) for x in self.weights[:-1]])
+        return np.log(np.add.reduceat(like, starts, axis=1)).sum(1)
 
 
 @register
@@ -74,11 +117,13 @@ class ParticleFusion(FusionStrategy):
     ) -> FusionResult:
         rng = np.random.default_rng(seed)
         P_t = self._points(diameter_m, centre_obj).T  # (3, 4)
+        evidence = FrameEvidence(P_t, symmetries, self.sigma)
         first = views[0].candidates
         w0 = np.array([s for _, s in first], dtype=float) + 1e-9
         picks = rng.choice(len(first), size=self.k, p=w0 / w0.sum())
         R0, t0 = _stack([T for T, _ in first])
         R, t = _perturb(R0[picks], t0[picks], rng, 5 * self.diffusion_m, 5 * self.diffusion_rad)
+        evidence.add(first)
         converged_at = None
         belief = (R, t)
         steps = []  # (frame index, particle positions after resampling), for the recording
@@ -87,18 +132,12 @@ class ParticleFusion(FusionStrategy):
             sub = slice(None, None, max(1, self.k // 50))
             ref = make_T(karcher_mean(R[sub]), weighted_translation_mean(t[sub]))
             obs = [(align_to_symmetric(ref, T, symmetries), s) for T, s in view.candidates]
-            R_obs, t_obs = _stack([T for T, _ in obs])
-            st = R @ P_t + t[:, :, None]  # (k, 3, 4) particle points
-            ob = R_obs @ P_t + t_obs[:, :, None]  # (m, 3, 4)
-            w = np.array([max(s, 1e-6) for _, s in obs])
-            d2 = ((st[:, None] - ob[None]) ** 2).sum(axis=(2, 3))  # (k, m) summed over the four points
-            m2 = d2 * w[None] / self.sigma**2  # squared Mahalanobis distances, S_j = sigma^2/w_j I
-            like = (w[None] * np.exp(-0.5 * m2)).sum(1)  # eq. (7)
-            if m2.min() > GATE_M2 or like.sum() <= 0:
-                # no particle explains any of this view's observations: an outlier view. Weighing
-                # by eq. (7) anyway would hand the belief to the particles least far from it.
-                like = np.ones(self.k)
-            weights = like / like.sum()
+            evidence.add(obs)
+            # the object stands still: each particle is weighed by eq. (7) of every frame so far,
+            # not of this frame alone, so that a run of wrong frames cannot take the belief
+            log_e = evidence.log_likelihood(R, t)
+            weights = np.exp(log_e - log_e.max())
+            weights /= weights.sum()
             # systematic resampling to k - k_a, plus k_a drawn from the observations
             positions = (rng.random() + np.arange(self.k - self.k_a)) / (self.k - self.k_a)
             idx = np.minimum(np.searchsorted(np.cumsum(weights), positions), self.k - 1)
@@ -108,6 +147,8 @@ class ParticleFusion(FusionStrategy):
                 spread_m, spread_rad = self._spread(*resampled)
                 if spread_m <= self.converged_m and spread_rad <= self.converged_rad:
                     converged_at = step
+            w = np.array([max(s, 1e-6) for _, s in obs])
+            R_obs, t_obs = _stack([T for T, _ in obs])
             draws = rng.choice(len(obs), size=self.k_a, p=w / w.sum())
             R_new, t_new = _perturb(R_obs[draws], t_obs[draws], rng, self.diffusion_m, self.diffusion_rad)
             R, t = np.concatenate([resampled[0], R_new]), np.concatenate([resampled[1], t_new])

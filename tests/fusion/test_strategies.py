@@ -11,6 +11,7 @@ from scanbot.config import FUSION_SPECS, HMMSpec
 from scanbot.fusion import STRATEGIES, ViewEstimates, parse_fusion_list
 from scanbot.fusion.hmm import HMMFusion, transition_1d, viterbi
 from scanbot.fusion.mpape import combination_optimum
+from scanbot.fusion.particle import GATE_M2, FrameEvidence
 from scanbot.geometry.se3 import look_at, make_T, rotation_distance
 from tests.helpers import perturb
 
@@ -85,6 +86,39 @@ def test_particle_filter_converges_in_a_few_clean_frames():
     result = strategy("particle").fuse(views, symmetries=EYE, diameter_m=0.13, seed=3)
     assert 2 <= result.details["converged_after_frames"] <= 6
     assert result.details["spread_mm"] < FUSION_SPECS["particle"]().converged_m * 1000
+
+
+def test_particle_filter_weighs_every_frame_not_the_last_ones():
+    # the LINE-2D elbow (issue 14): one wrong pose, 70 deg off, wins the first frame and the
+    # last four, the truth the other 25. The object stands still, so the evidence of all frames
+    # counts; a tracker that follows its latest frames ends on the wrong pose.
+    rng = np.random.default_rng(5)
+    wrong = TRUTH @ make_T(Rotation.from_rotvec([0.0, 0.0, np.radians(70)]).as_matrix(), np.zeros(3))
+    runs = [wrong] + [TRUTH] * 25 + [wrong] * 4
+    views = [view(i, [(noisy(T, rng, mm=1.0, deg=2.0), 0.99)]) for i, T in enumerate(runs)]
+    result = strategy("particle").fuse(views, symmetries=EYE, diameter_m=0.117, seed=0)
+    assert rotation_distance(result.T_base_obj[:3, :3], TRUTH[:3, :3]) < np.radians(1.5)
+    # within two of the frames' 1 mm sigmas (the filter diffuses by 1 mm a frame, too)
+    assert np.linalg.norm(result.T_base_obj[:3, 3] - TRUTH[:3, 3]) < 0.002
+
+
+def test_particle_evidence_takes_an_observation_as_its_symmetric_copy():
+    # the elbow's half turn that swaps its arms: an observation reported as the truth's copy,
+    # whose designated points lie far from the truth's, is the same pose and counts the same
+    S = make_T(np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]), np.zeros(3))
+    rng = np.random.default_rng(6)
+    poses = np.array([noisy(TRUTH, rng, mm=mm, deg=mm) for mm in np.linspace(0.5, 12.0, 50)])
+    P_t = np.array([[0, 0, 0], [0.06, 0, 0], [0, 0.06, 0], [0, 0, 0.06]]).T
+    as_is, as_copy = (FrameEvidence(P_t, [np.eye(4), S], 0.005) for _ in range(2))
+    as_is.add([(TRUTH, 0.9)])
+    as_copy.add([(TRUTH @ S, 0.9)])
+    log_e = as_is.log_likelihood(poses[:, :3, :3], poses[:, :3, 3])
+    assert np.allclose(as_copy.log_likelihood(poses[:, :3, :3], poses[:, :3, 3]), log_e, atol=1e-9)
+    # and against a worked value: one observation, weight w, sigma^2 / w per coordinate
+    d2 = (poses[:, None, :3, :3] @ P_t + poses[:, None, :3, 3:] - (TRUTH[:3, :3] @ P_t + TRUTH[:3, 3:])) ** 2
+    m2 = np.minimum(d2.sum(axis=(1, 2, 3)) * 0.9 / 0.005**2, GATE_M2)
+    assert np.allclose(log_e, np.log(0.9) - 0.5 * m2, atol=1e-9)
+    assert (m2 < GATE_M2).any() and (m2 == GATE_M2).any()  # both sides of the gate are exercised
 
 
 def test_viterbi_matches_brute_force_on_a_hand_made_chain():
