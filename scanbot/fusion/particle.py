@@ -53,6 +53,20 @@ def _stack(poses: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return T[:, :3, :3].copy(), T[:, :3, 3].copy()
 
 
+def _to_branch(
+    R: np.ndarray, t: np.ndarray, R_ref: np.ndarray, symmetries: list[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each pose (R (k, 3, 3), t (k, 3)) as its symmetric copy T @ S whose rotation is nearest
+    R_ref: the evidence cannot tell the copies apart, and a mean over both is neither."""
+    S = np.asarray(symmetries, float).reshape(-1, 4, 4)
+    if len(S) == 1:
+        return R, t
+    # tr(R_ref^T R S) for every pose and copy: the largest is the nearest rotation
+    traces = np.einsum("ij,kil,slj->ks", R_ref, R, S[:, :3, :3])
+    pick = S[np.argmax(traces, axis=1)]
+    return R @ pick[:, :3, :3], t + (R @ pick[:, :3, 3:])[:, :, 0]
+
+
 class FrameEvidence:
     """Every frame's observations so far, and the log of eq. (7)'s likelihood of each frame at a
     pose, summed over the frames. An observation of a symmetric object counts as its symmetric
@@ -127,8 +141,10 @@ class ParticleFusion(FusionStrategy):
         converged_at = None
         belief = (R, t)
         steps = []  # (frame index, particle positions after resampling), for the recording
+        ref = first[0][0]
         for step, view in enumerate(views[1:], start=2):
             R, t = _perturb(R, t, rng, self.diffusion_m, self.diffusion_rad)  # prediction
+            R, t = _to_branch(R, t, ref[:3, :3], symmetries)
             sub = slice(None, None, max(1, self.k // 50))
             ref = make_T(karcher_mean(R[sub]), weighted_translation_mean(t[sub]))
             obs = [(align_to_symmetric(ref, T, symmetries), s) for T, s in view.candidates]
@@ -153,7 +169,7 @@ class ParticleFusion(FusionStrategy):
             R_new, t_new = _perturb(R_obs[draws], t_obs[draws], rng, self.diffusion_m, self.diffusion_rad)
             R, t = np.concatenate([resampled[0], R_new]), np.concatenate([resampled[1], t_new])
             belief = resampled
-        R_b, t_b = belief
+        R_b, t_b = _to_branch(*belief, ref[:3, :3], symmetries)
         mean = make_T(karcher_mean(R_b), weighted_translation_mean(t_b))
         spread_m, spread_rad = self._spread(R_b, t_b)
         close = np.mean(norms(t_b - mean[:3, 3]) < 2 * self.converged_m)
