@@ -70,33 +70,36 @@ def _to_branch(
 class FrameEvidence:
     """Every frame's observations so far, and the log of eq. (7)'s likelihood of each frame at a
     pose, summed over the frames. An observation of a symmetric object counts as its symmetric
-    copy nearest the pose (the designated points are not symmetric), and one beyond the gate as
-    at the gate: a frame that no pose explains says nothing about any."""
+    copy nearest the belief (the designated points are not symmetric; the particles are kept in
+    that copy too), and one beyond the gate as at the gate: a frame that no pose explains says
+    nothing about any."""
 
     def __init__(self, P_t: np.ndarray, symmetries: list[np.ndarray], sigma_m: float) -> None:
-        S = np.asarray(symmetries, float).reshape(-1, 4, 4)
-        self.P_s = S[:, :3, :3] @ P_t + S[:, :3, 3:]  # (s, 3, 4): the points of each symmetric copy
+        self.P_t = P_t  # (3, 4) the designated points, model frame
+        self.symmetries = symmetries
         self.sigma = sigma_m
-        self.points: list[np.ndarray] = []  # per frame (m, s, 12), base frame
-        self.weights: list[np.ndarray] = []  # per frame (m,)
+        self.R: list[np.ndarray] = []  # per frame (m, 3, 3), (m, 3), (m,)
+        self.t: list[np.ndarray] = []
+        self.weights: list[np.ndarray] = []
 
     def add(self, observations: list[tuple[np.ndarray, float]]) -> None:
         R, t = _stack([T for T, _ in observations])
-        pts = R[:, None] @ self.P_s[None] + t[:, None, :, None]  # (m, s, 3, 4)
-        self.points.append(pts.reshape(len(R), len(self.P_s), 12))
+        self.R.append(R)
+        self.t.append(t)
         self.weights.append(np.array([max(s, 1e-6) for _, s in observations]))
 
-    def log_likelihood(self, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    def log_likelihood(self, R: np.ndarray, t: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
         """The log evidence (k,) of every frame so far at each pose (rotations (k, 3, 3),
-        translations (k, 3))."""
-        X = (R @ self.P_s[0] + t[:, :, None]).reshape(len(R), 12)
+        translations (k, 3)), each observation as its symmetric copy nearest R_ref."""
+        R_obs, t_obs = _to_branch(np.concatenate(self.R), np.concatenate(self.t), R_ref, self.symmetries)
         origin = t.mean(0)  # differences of squares stay exact to ~1e-12 m^2 near the object
-        X = X - np.repeat(origin, 4)
-        B = np.concatenate(self.points) - np.repeat(origin, 4)  # (N, s, 12)
+        X = (R @ self.P_t + (t - origin)[:, :, None]).reshape(len(R), 12)
+        B = (R_obs @ self.P_t + (t_obs - origin)[:, :, None]).reshape(len(R_obs), 12)
         w = np.concatenate(self.weights)
-        cross = (X @ B.reshape(-1, 12).T).reshape(len(X), *B.shape[:2])
-        d2 = (X**2).sum(1)[:, None, None] + (B**2).sum(2)[None] - 2 * cross
-        m2 = np.minimum(np.maximum(d2.min(axis=2), 0.0) * w / self.sigma**2, GATE_M2)
+        d2 = np.maximum((X**2).sum(1)[:, None] + (B**2).sum(1)[None] - 2 * (X @ B.T), 0.0)
+        m2 = np.minimum(d2 * w / self.sigma**2, GATE_M2)
+        if len(w) == len(self.weights):  # one observation a frame: the log of each term directly
+            return np.log(w).sum() - 0.5 * m2.sum(1)
         like = w * np.exp(-0.5 * m2)  # (k, N)
         starts = np.cumsum([0] + [len(x) for x in self.weights[:-1]])
         return np.log(np.add.reduceat(like, starts, axis=1)).sum(1)
@@ -151,7 +154,7 @@ class ParticleFusion(FusionStrategy):
             evidence.add(obs)
             # the object stands still: each particle is weighed by eq. (7) of every frame so far,
             # not of this frame alone, so that a run of wrong frames cannot take the belief
-            log_e = evidence.log_likelihood(R, t)
+            log_e = evidence.log_likelihood(R, t, ref[:3, :3])
             weights = np.exp(log_e - log_e.max())
             weights /= weights.sum()
             # systematic resampling to k - k_a, plus k_a drawn from the observations

@@ -108,17 +108,27 @@ def test_particle_evidence_takes_an_observation_as_its_symmetric_copy():
     S = make_T(np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]), np.zeros(3))
     rng = np.random.default_rng(6)
     poses = np.array([noisy(TRUTH, rng, mm=mm, deg=mm) for mm in np.linspace(0.5, 12.0, 50)])
+    R, t = poses[:, :3, :3], poses[:, :3, 3]
     P_t = np.array([[0, 0, 0], [0.06, 0, 0], [0, 0.06, 0], [0, 0, 0.06]]).T
     as_is, as_copy = (FrameEvidence(P_t, [np.eye(4), S], 0.005) for _ in range(2))
     as_is.add([(TRUTH, 0.9)])
     as_copy.add([(TRUTH @ S, 0.9)])
-    log_e = as_is.log_likelihood(poses[:, :3, :3], poses[:, :3, 3])
-    assert np.allclose(as_copy.log_likelihood(poses[:, :3, :3], poses[:, :3, 3]), log_e, atol=1e-9)
+    log_e = as_is.log_likelihood(R, t, TRUTH[:3, :3])
+    assert np.allclose(as_copy.log_likelihood(R, t, TRUTH[:3, :3]), log_e, atol=1e-9)
     # and against a worked value: one observation, weight w, sigma^2 / w per coordinate
-    d2 = (poses[:, None, :3, :3] @ P_t + poses[:, None, :3, 3:] - (TRUTH[:3, :3] @ P_t + TRUTH[:3, 3:])) ** 2
-    m2 = np.minimum(d2.sum(axis=(1, 2, 3)) * 0.9 / 0.005**2, GATE_M2)
+    d2 = (R @ P_t + t[:, :, None] - (TRUTH[:3, :3] @ P_t + TRUTH[:3, 3:])) ** 2
+    m2 = np.minimum(d2.sum(axis=(1, 2)) * 0.9 / 0.005**2, GATE_M2)
     assert np.allclose(log_e, np.log(0.9) - 0.5 * m2, atol=1e-9)
     assert (m2 < GATE_M2).any() and (m2 == GATE_M2).any()  # both sides of the gate are exercised
+    # a frame of two observations, the second far beyond the gate: eq. (7)'s sum over both
+    pair = FrameEvidence(P_t, [np.eye(4), S], 0.005)
+    pair.add([(TRUTH, 0.9), (make_T(np.eye(3), TRUTH[:3, 3] + 0.5), 0.5)])
+    expected = np.log(0.9 * np.exp(-0.5 * m2) + 0.5 * np.exp(-0.5 * GATE_M2))
+    assert np.allclose(pair.log_likelihood(R, t, TRUTH[:3, :3]), expected, atol=1e-9)
+    as_is.add([(TRUTH, 0.6)])  # and frames add up, each with its own weight
+    m2_second = np.minimum(d2.sum(axis=(1, 2)) * 0.6 / 0.005**2, GATE_M2)
+    both = as_is.log_likelihood(R, t, TRUTH[:3, :3])
+    assert np.allclose(both, log_e + np.log(0.6) - 0.5 * m2_second, atol=1e-9)
 
 
 def test_viterbi_matches_brute_force_on_a_hand_made_chain():
