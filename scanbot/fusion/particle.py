@@ -54,15 +54,16 @@ def _stack(poses: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _to_branch(
-    R: np.ndarray, t: np.ndarray, R_ref: np.ndarray, symmetries: list[np.ndarray]
+    R: np.ndarray, t: np.ndarray, R_ref: np.ndarray, S: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Each pose (R (k, 3, 3), t (k, 3)) as its symmetric copy T @ S whose rotation is nearest
-    R_ref: the evidence cannot tell the copies apart, and a mean over both is neither."""
-    S = np.asarray(symmetries, float).reshape(-1, 4, 4)
+    R_ref, for the symmetries S (s, 4, 4): the evidence cannot tell the copies apart, and a mean
+    over both is neither."""
     if len(S) == 1:
         return R, t
     # tr(R_ref^T R S) for every pose and copy: the largest is the nearest rotation
-    traces = np.einsum("ij,kil,slj->ks", R_ref, R, S[:, :3, :3])
+    M = (R_ref.T @ R).reshape(len(R), 9)  # tr(M S) = sum of M_jl S_lj
+    traces = M @ np.swapaxes(S[:, :3, :3], 1, 2).reshape(len(S), 9).T
     pick = S[np.argmax(traces, axis=1)]
     return R @ pick[:, :3, :3], t + (R @ pick[:, :3, 3:])[:, :, 0]
 
@@ -76,7 +77,7 @@ class FrameEvidence:
 
     def __init__(self, P_t: np.ndarray, symmetries: list[np.ndarray], sigma_m: float) -> None:
         self.P_t = P_t  # (3, 4) the designated points, model frame
-        self.symmetries = symmetries
+        self.S = np.asarray(symmetries, float).reshape(-1, 4, 4)
         self.sigma = sigma_m
         self.R: list[np.ndarray] = []  # per frame (m, 3, 3), (m, 3), (m,)
         self.t: list[np.ndarray] = []
@@ -91,7 +92,7 @@ class FrameEvidence:
     def log_likelihood(self, R: np.ndarray, t: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
         """The log evidence (k,) of every frame so far at each pose (rotations (k, 3, 3),
         translations (k, 3)), each observation as its symmetric copy nearest R_ref."""
-        R_obs, t_obs = _to_branch(np.concatenate(self.R), np.concatenate(self.t), R_ref, self.symmetries)
+        R_obs, t_obs = _to_branch(np.concatenate(self.R), np.concatenate(self.t), R_ref, self.S)
         origin = t.mean(0)  # differences of squares stay exact to ~1e-12 m^2 near the object
         X = (R @ self.P_t + (t - origin)[:, :, None]).reshape(len(R), 12)
         B = (R_obs @ self.P_t + (t_obs - origin)[:, :, None]).reshape(len(R_obs), 12)
@@ -147,7 +148,7 @@ class ParticleFusion(FusionStrategy):
         ref = first[0][0]
         for step, view in enumerate(views[1:], start=2):
             R, t = _perturb(R, t, rng, self.diffusion_m, self.diffusion_rad)  # prediction
-            R, t = _to_branch(R, t, ref[:3, :3], symmetries)
+            R, t = _to_branch(R, t, ref[:3, :3], evidence.S)
             sub = slice(None, None, max(1, self.k // 50))
             ref = make_T(karcher_mean(R[sub]), weighted_translation_mean(t[sub]))
             obs = [(align_to_symmetric(ref, T, symmetries), s) for T, s in view.candidates]
@@ -172,7 +173,7 @@ class ParticleFusion(FusionStrategy):
             R_new, t_new = _perturb(R_obs[draws], t_obs[draws], rng, self.diffusion_m, self.diffusion_rad)
             R, t = np.concatenate([resampled[0], R_new]), np.concatenate([resampled[1], t_new])
             belief = resampled
-        R_b, t_b = _to_branch(*belief, ref[:3, :3], symmetries)
+        R_b, t_b = _to_branch(*belief, ref[:3, :3], evidence.S)
         mean = make_T(karcher_mean(R_b), weighted_translation_mean(t_b))
         spread_m, spread_rad = self._spread(R_b, t_b)
         close = np.mean(norms(t_b - mean[:3, 3]) < 2 * self.converged_m)
