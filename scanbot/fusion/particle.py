@@ -18,8 +18,8 @@ The object stands still in the base frame, so a pose's evidence is the product o
 every frame so far, and the particles are weighed by that, not by the last frame's alone: with
 the last frame's alone, the belief follows whichever pose its latest frames agree on (LINE-2D on
 the elbow: one wrong pose 65-70 deg off wins the first frame and the last four, and the filter
-ended there in 20 of 20 trials). An observation counts as its symmetric copy nearest the pose,
-and one beyond the validation gate as at the gate.
+ended there in 20 of 20 trials). An observation counts as its symmetric copy nearest the
+belief, in which the particles are kept too, and one beyond the validation gate as at the gate.
 """
 
 from __future__ import annotations
