@@ -11,8 +11,9 @@ from scanbot.config import FUSION_SPECS, HMMSpec
 from scanbot.fusion import STRATEGIES, ViewEstimates, parse_fusion_list
 from scanbot.fusion.hmm import HMMFusion, transition_1d, viterbi
 from scanbot.fusion.mpape import combination_optimum
-from scanbot.fusion.particle import GATE_M2, FrameEvidence
+from scanbot.fusion.particle import GATE_M2, FrameEvidence, _to_branch
 from scanbot.geometry.se3 import look_at, make_T, rotation_distance
+from scanbot.geometry.symmetry import align_to_symmetric
 from tests.helpers import perturb
 
 TRUTH = make_T(Rotation.from_euler("xyz", [0.2, -0.1, 0.7]).as_matrix(), np.array([0.55, 0.0, 0.03]))
@@ -129,6 +130,23 @@ def test_particle_evidence_takes_an_observation_as_its_symmetric_copy():
     m2_second = np.minimum(d2.sum(axis=(1, 2)) * 0.6 / 0.005**2, GATE_M2)
     both = as_is.log_likelihood(R, t, TRUTH[:3, :3])
     assert np.allclose(both, log_e + np.log(0.6) - 0.5 * m2_second, atol=1e-9)
+
+
+def test_particles_go_to_the_symmetric_copy_align_to_symmetric_picks():
+    # a 4-fold symmetry about z whose axis is offset from the origin (as BOP states one), so the
+    # copies differ in translation too, and the quarter turns are not symmetric matrices
+    offset = np.array([0.004, -0.002, 0.0])
+    S = [make_T(Rotation.from_rotvec([0, 0, k * np.pi / 2]).as_matrix(), np.zeros(3)) for k in range(4)]
+    S = [make_T(np.eye(3), offset) @ Sk @ make_T(np.eye(3), -offset) for Sk in S]
+    rng = np.random.default_rng(8)
+    poses = np.array([noisy(TRUTH @ S[k % 4], rng, mm=2.0, deg=10.0) for k in range(40)])
+    R, t = _to_branch(poses[:, :3, :3], poses[:, :3, 3], TRUTH[:3, :3], np.array(S))
+    for T, R_k, t_k in zip(poses, R, t, strict=True):
+        expected = align_to_symmetric(TRUTH, T, S)
+        assert np.allclose(R_k, expected[:3, :3], atol=1e-12) and np.allclose(
+            t_k, expected[:3, 3], atol=1e-12
+        )
+    assert max(rotation_distance(R_k, TRUTH[:3, :3]) for R_k in R) < np.radians(40)  # all in one copy
 
 
 def test_viterbi_matches_brute_force_on_a_hand_made_chain():
