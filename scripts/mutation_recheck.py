@@ -70,6 +70,18 @@ def function_of(mutant: str) -> str:
     return mutant.rsplit("__mutmut_", 1)[0]
 
 
+def current_results(path: Path, hashes: dict[str, str]) -> dict[str, str]:
+    """mutant -> state of the lines ``name: state @hash`` in ``path`` whose function is unchanged
+    since (its hash is today's)."""
+    out = {}
+    for line in path.read_text().splitlines():
+        name, sep, rest = line.strip().rpartition(": ")
+        state, _, digest = rest.partition(" @")
+        if sep and digest and digest == hashes.get(function_of(name)):
+            out[name] = state
+    return out
+
+
 def recheck(mutant: str, timeout_s: float) -> str:
     env = dict(os.environ, MUTANT_UNDER_TEST=mutant, CI="1", MUJOCO_GL="egl")
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests_for(mutant)]
@@ -100,13 +112,7 @@ def main() -> int:
         ):
             todo.append(name)
     hashes = function_hashes()
-    done = {}
-    if args.out.exists():  # resume: the results of functions unchanged since
-        for line in args.out.read_text().splitlines():
-            name, sep, rest = line.rpartition(": ")
-            state, _, digest = rest.partition(" @")
-            if sep and digest and digest == hashes.get(function_of(name)):
-                done[name] = state
+    done = current_results(args.out, hashes) if args.out.exists() else {}  # resume
     todo = [n for n in todo if n not in done]
     if tree_digest(REPO / "tests") != tree_digest(REPO / "mutants" / "tests"):  # judge with today's tests
         shutil.rmtree(REPO / "mutants" / "tests", ignore_errors=True)

@@ -21,7 +21,7 @@ import sys
 from collections import Counter, defaultdict
 from pathlib import Path
 
-from mutation_recheck import function_hashes, function_of
+from mutation_recheck import current_results, function_hashes, function_of
 
 REPO = Path(__file__).resolve().parent.parent
 EQUIVALENTS = REPO / "docs" / "mutation_equivalents.txt"
@@ -71,12 +71,12 @@ def main() -> int:
     args = ap.parse_args()
     hashes = function_hashes()
     status = {}
-    for path in [args.results] + ([args.recheck] if args.recheck and args.recheck.exists() else []):
-        for line in path.read_text().splitlines():
-            name, sep, rest = line.strip().rpartition(": ")
-            state, _, digest = rest.partition(" @")
-            if sep and (path == args.results or digest == hashes.get(function_of(name))):
-                status[name] = state
+    for line in args.results.read_text().splitlines():
+        name, sep, state = line.strip().rpartition(": ")
+        if sep:
+            status[name] = state
+    if args.recheck and args.recheck.exists():  # pass 2 overrides, where its function is unchanged
+        status.update(current_results(args.recheck, hashes))
     accepted, stale = equivalents(hashes)
     per_module: dict[str, Counter] = defaultdict(Counter)
     survivors = []

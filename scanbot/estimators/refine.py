@@ -239,16 +239,17 @@ def distinct_poses(poses: list[np.ndarray], model: ModelCloud) -> list[int]:
     symmetries = np.asarray(model.info.symmetries(), float)
     reach_m = DISTINCT_FRACTION * model.info.diameter_m
     kept: list[int] = []
+    versions: list[np.ndarray] = []  # each kept pose in its symmetric versions
     for i, T in enumerate(poses):
-        for k in kept:
-            versions = poses[k][None] @ symmetries
-            close = (rotation_distances(T[:3, :3], versions[:, :3, :3]) <= np.radians(DISTINCT_DEG)) & (
-                np.linalg.norm(versions[:, :3, 3] - T[:3, 3], axis=1) <= reach_m
+        for V in versions:
+            close = (rotation_distances(T[:3, :3], V[:, :3, :3]) <= np.radians(DISTINCT_DEG)) & (
+                np.linalg.norm(V[:, :3, 3] - T[:3, 3], axis=1) <= reach_m
             )
             if close.any():
                 break
         else:
             kept.append(i)
+            versions.append(T[None] @ symmetries)
     return kept
 
 

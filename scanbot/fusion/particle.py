@@ -30,7 +30,7 @@ from scanbot.config import ParticleSpec
 from scanbot.fusion.base import FusionResult, FusionStrategy, ViewEstimates, register
 from scanbot.fusion.means import chordal_mean, karcher_mean, weighted_translation_mean
 from scanbot.geometry.se3 import make_T, norms, so3_exp_batch, so3_log_batch
-from scanbot.geometry.symmetry import align_to_symmetric
+from scanbot.geometry.symmetry import align_all_to_symmetric, align_to_symmetric
 
 # validation gate: the chi-square 99.9 % quantile for 12 degrees of freedom (four points x three
 # coordinates); an observation beyond it counts as at it, so a frame beyond it from every particle
@@ -51,21 +51,6 @@ def _perturb(
 def _stack(poses: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     T = np.asarray(poses, float).reshape(-1, 4, 4)
     return T[:, :3, :3].copy(), T[:, :3, 3].copy()
-
-
-def _to_branch(
-    R: np.ndarray, t: np.ndarray, R_ref: np.ndarray, S: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Each pose (R (k, 3, 3), t (k, 3)) as its symmetric copy T @ S whose rotation is nearest
-    R_ref, for the symmetries S (s, 4, 4): the evidence cannot tell the copies apart, and a mean
-    over both is neither."""
-    if len(S) == 1:
-        return R, t
-    # tr(R_ref^T R S) for every pose and copy: the largest is the nearest rotation
-    M = (R_ref.T @ R).reshape(len(R), 9)  # tr(M S) = sum of M_jl S_lj
-    traces = M @ np.swapaxes(S[:, :3, :3], 1, 2).reshape(len(S), 9).T
-    pick = S[np.argmax(traces, axis=1)]
-    return R @ pick[:, :3, :3], t + (R @ pick[:, :3, 3:])[:, :, 0]
 
 
 class FrameEvidence:
@@ -92,7 +77,7 @@ class FrameEvidence:
     def log_likelihood(self, R: np.ndarray, t: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
         """The log evidence (k,) of every frame so far at each pose (rotations (k, 3, 3),
         translations (k, 3)), each observation as its symmetric copy nearest R_ref."""
-        R_obs, t_obs = _to_branch(np.concatenate(self.R), np.concatenate(self.t), R_ref, self.S)
+        R_obs, t_obs = align_all_to_symmetric(np.concatenate(self.R), np.concatenate(self.t), R_ref, self.S)
         origin = t.mean(0)  # differences of squares stay exact to ~1e-12 m^2 near the object
         X = (R @ self.P_t + (t - origin)[:, :, None]).reshape(len(R), 12)
         B = (R_obs @ self.P_t + (t_obs - origin)[:, :, None]).reshape(len(R_obs), 12)
@@ -148,7 +133,8 @@ class ParticleFusion(FusionStrategy):
         ref = first[0][0]
         for step, view in enumerate(views[1:], start=2):
             R, t = _perturb(R, t, rng, self.diffusion_m, self.diffusion_rad)  # prediction
-            R, t = _to_branch(R, t, ref[:3, :3], evidence.S)
+            # the evidence cannot tell symmetric copies apart, and a mean over two is neither
+            R, t = align_all_to_symmetric(R, t, ref[:3, :3], evidence.S)
             sub = slice(None, None, max(1, self.k // 50))
             ref = make_T(karcher_mean(R[sub]), weighted_translation_mean(t[sub]))
             obs = [(align_to_symmetric(ref, T, symmetries), s) for T, s in view.candidates]
@@ -167,13 +153,12 @@ class ParticleFusion(FusionStrategy):
                 spread_m, spread_rad = self._spread(*resampled)
                 if spread_m <= self.converged_m and spread_rad <= self.converged_rad:
                     converged_at = step
-            w = np.array([max(s, 1e-6) for _, s in obs])
-            R_obs, t_obs = _stack([T for T, _ in obs])
+            R_obs, t_obs, w = evidence.R[-1], evidence.t[-1], evidence.weights[-1]  # this frame's
             draws = rng.choice(len(obs), size=self.k_a, p=w / w.sum())
             R_new, t_new = _perturb(R_obs[draws], t_obs[draws], rng, self.diffusion_m, self.diffusion_rad)
             R, t = np.concatenate([resampled[0], R_new]), np.concatenate([resampled[1], t_new])
             belief = resampled
-        R_b, t_b = _to_branch(*belief, ref[:3, :3], evidence.S)
+        R_b, t_b = align_all_to_symmetric(*belief, ref[:3, :3], evidence.S)
         mean = make_T(karcher_mean(R_b), weighted_translation_mean(t_b))
         spread_m, spread_rad = self._spread(R_b, t_b)
         close = np.mean(norms(t_b - mean[:3, 3]) < 2 * self.converged_m)

@@ -57,6 +57,20 @@ def align_to_symmetric(T_ref: np.ndarray, T: np.ndarray, symmetries: list[np.nda
     return candidates[int(np.argmin(rotation_distances(T_ref[:3, :3], candidates[:, :3, :3])))]
 
 
+def align_all_to_symmetric(
+    R: np.ndarray, t: np.ndarray, R_ref: np.ndarray, S: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """align_to_symmetric for many poses at once: each pose (R (k, 3, 3), t (k, 3)) as T @ S for
+    the symmetry S of ``S`` (s, 4, 4) whose rotation is nearest R_ref (the first, on ties)."""
+    if len(S) == 1:
+        return R, t
+    # tr(R_ref^T R S) for every pose and symmetry: the largest is the nearest rotation
+    M = (R_ref.T @ R).reshape(len(R), 9)  # tr(M S) = sum of M_jl S_lj
+    traces = M @ np.swapaxes(S[:, :3, :3], 1, 2).reshape(len(S), 9).T
+    pick = S[np.argmax(traces, axis=1)]
+    return R @ pick[:, :3, :3], t + (R @ pick[:, :3, 3:])[:, :, 0]
+
+
 def axis_exchanges(tied: Sequence[bool]) -> list[np.ndarray]:
     """The proper signed permutations P (3 x 3, det +1) of three principal axes (largest
     eigenvalue first) that only exchange axes tied by ``tied`` ([axes 1-2 tied, axes 2-3 tied]):

@@ -11,9 +11,9 @@ from scanbot.config import FUSION_SPECS, HMMSpec
 from scanbot.fusion import STRATEGIES, ViewEstimates, parse_fusion_list
 from scanbot.fusion.hmm import HMMFusion, transition_1d, viterbi
 from scanbot.fusion.mpape import combination_optimum
-from scanbot.fusion.particle import GATE_M2, FrameEvidence, _to_branch
+from scanbot.fusion.particle import GATE_M2, FrameEvidence
 from scanbot.geometry.se3 import look_at, make_T, rotation_distance
-from scanbot.geometry.symmetry import align_to_symmetric
+from scanbot.geometry.symmetry import align_all_to_symmetric, align_to_symmetric
 from tests.helpers import perturb
 
 TRUTH = make_T(Rotation.from_euler("xyz", [0.2, -0.1, 0.7]).as_matrix(), np.array([0.55, 0.0, 0.03]))
@@ -140,7 +140,7 @@ def test_particles_go_to_the_symmetric_copy_align_to_symmetric_picks():
     S = [make_T(np.eye(3), offset) @ Sk @ make_T(np.eye(3), -offset) for Sk in S]
     rng = np.random.default_rng(8)
     poses = np.array([noisy(TRUTH @ S[k % 4], rng, mm=2.0, deg=10.0) for k in range(40)])
-    R, t = _to_branch(poses[:, :3, :3], poses[:, :3, 3], TRUTH[:3, :3], np.array(S))
+    R, t = align_all_to_symmetric(poses[:, :3, :3], poses[:, :3, 3], TRUTH[:3, :3], np.array(S))
     for T, R_k, t_k in zip(poses, R, t, strict=True):
         expected = align_to_symmetric(TRUTH, T, S)
         assert np.allclose(R_k, expected[:3, :3], atol=1e-12) and np.allclose(
