@@ -31,7 +31,12 @@ REPO = Path(__file__).resolve().parent.parent
 # the tests that judge each package's mutants (the golden values see every default and formula)
 GOLDEN = "tests/test_golden.py::test_result_equals_the_stored_one"
 TESTS = {
-    "scanbot.config": ["tests/test_config.py", "tests/test_config_rules.py", "tests/test_config_loading.py"],
+    "scanbot.config": [
+        "tests/test_config.py",
+        "tests/test_config_rules.py",
+        "tests/test_config_loading.py",
+        "tests/test_presets.py",
+    ],
     "scanbot.geometry": ["tests/geometry", "tests/test_properties.py"],
     "scanbot.estimators": ["tests/estimators", "tests/test_golden.py"],
     "scanbot.fusion": ["tests/fusion", "tests/test_properties.py", "tests/test_golden.py"],
@@ -70,14 +75,18 @@ def function_of(mutant: str) -> str:
     return mutant.rsplit("__mutmut_", 1)[0]
 
 
-def current_results(path: Path, hashes: dict[str, str]) -> dict[str, str]:
-    """mutant -> state of the lines ``name: state @hash`` in ``path`` whose function is unchanged
-    since (its hash is today's)."""
+def current_results(path: Path, hashes: dict[str, str], tests: str | None = None) -> dict[str, str]:
+    """mutant -> state of the lines ``name: state @hash [#tests]`` in ``path`` whose function is
+    unchanged since (its hash is today's). With ``tests`` (the digest of the tests now), a mutant
+    that was not killed counts only if it was judged by these same tests: stronger tests may kill it."""
     out = {}
     for line in path.read_text().splitlines():
         name, sep, rest = line.strip().rpartition(": ")
-        state, _, digest = rest.partition(" @")
-        if sep and digest and digest == hashes.get(function_of(name)):
+        state, _, tail = rest.partition(" @")
+        digest, _, judged_by = tail.partition(" #")
+        if not (sep and digest and digest == hashes.get(function_of(name))):
+            continue
+        if tests is None or state == "killed" or judged_by == tests:
             out[name] = state
     return out
 
@@ -112,7 +121,8 @@ def main() -> int:
         ):
             todo.append(name)
     hashes = function_hashes()
-    done = current_results(args.out, hashes) if args.out.exists() else {}  # resume
+    tests = tree_digest(REPO / "tests")[:12]
+    done = current_results(args.out, hashes, tests) if args.out.exists() else {}  # resume
     todo = [n for n in todo if n not in done]
     if tree_digest(REPO / "tests") != tree_digest(REPO / "mutants" / "tests"):  # judge with today's tests
         shutil.rmtree(REPO / "mutants" / "tests", ignore_errors=True)
@@ -122,7 +132,7 @@ def main() -> int:
         for i, (name, state) in enumerate(
             zip(todo, pool.map(lambda n: recheck(n, args.timeout_s), todo), strict=True), 1
         ):
-            out.write(f"{name}: {state} @{hashes.get(function_of(name), '')}\n")
+            out.write(f"{name}: {state} @{hashes.get(function_of(name), '')} #{tests}\n")
             out.flush()
             print(f"{i}/{len(todo)} {name}: {state}", flush=True)
     return 0

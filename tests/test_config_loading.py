@@ -159,3 +159,86 @@ def test_rule_messages_show_the_interval_and_closed_ends_accept_their_limit():
     assert scenario_from_dict({"fusion": {"mpape": {"views": 10}}}).fusion.mpape.views == 10  # [1, 10]
     with pytest.raises(AttributeError, match="nope"):
         _ = Scenario().estimators.nope
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("", 1, "t: the key is empty"),
+        ("objects.1.model", "pvc_valve", "t: 'objects' has 1 entries, so '1' is no index into it"),
+        ("objects.x", {}, "t: 'objects' has 1 entries, so 'x' is no index into it"),
+        ("camera.fx.deep", 1, "t: unknown key 'camera.fx.deep'; 'camera.fx' holds a value, not keys"),
+        ("zzz", 1, "t: unknown key 'zzz'; valid keys in the top level: name, preset, seed,"),
+        (
+            "camera.fxx",
+            1,
+            "t: unknown key 'camera.fxx' (did you mean 'camera.fx'?); valid keys in camera: width,",
+        ),
+        ("preset", "lab", "t: 'preset' must be one of 'ideal', 'realistic', got 'lab'"),
+    ],
+)
+def test_a_set_key_that_leads_nowhere_is_refused_saying_where_it_stopped(key, value, message):
+    with pytest.raises(ConfigError) as info:
+        with_setting(Scenario(), key, value, source="t")
+    assert str(info.value).startswith(message), str(info.value)
+
+
+def test_a_set_key_may_replace_a_whole_list_entry_or_section():
+    s = with_setting(Scenario(), "objects.0", {"model": "pvc_valve"})
+    assert s.target.model == "pvc_valve" and s.target.rgb == Scenario().target.rgb
+    assert with_setting(Scenario(), "objects[0].model", "pvc_valve") == s  # both spellings
+    assert with_setting(Scenario(), "camera", {"fx": 600.0, "fy": 600.0}).camera.fx == 600.0
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        ([1, 2], "scenario: the top level must be a mapping of keys, got list"),
+        ({"camera": 3}, "scenario: 'camera' must be a mapping of keys, got int"),
+        (
+            {"camera": {"T_tool_cam": [0, 0]}},
+            "scenario: 'camera.T_tool_cam' must be a mapping of keys, got list",
+        ),
+        ({"estimators": 3}, "scenario: 'estimators' must be a mapping of names to settings"),
+        (
+            {"estimators": {"ppff": {}}},
+            "scenario: unknown key 'estimators.ppff' (did you mean 'ppf'?); valid keys here: pca, ppf, line2d",
+        ),
+        (
+            {"estimation": {"estimators": ["pca", 3]}},
+            "scenario: 'estimation.estimators[1]' must be a string, got 3",
+        ),
+        (
+            {"objects": [{"rgb": [0.5, "red", 0.5]}]},
+            "scenario: 'objects[0].rgb[1]' must be a number, got 'red'",
+        ),
+    ],
+)
+def test_data_of_the_wrong_shape_is_refused_naming_its_key_and_the_default_source(data, message):
+    from scanbot.config import scenario_from_dict
+
+    with pytest.raises(ConfigError) as info:
+        scenario_from_dict(data)
+    assert str(info.value) == message
+
+
+def test_a_spec_whose_default_breaks_its_own_rule_is_refused_and_an_unknown_type_is_a_schema_bug():
+    from dataclasses import dataclass
+
+    from scanbot.config.schema import build, param, positive
+
+    @dataclass(frozen=True)
+    class BadDefault:
+        gain: float = param(-1.0, positive)
+
+    with pytest.raises(ConfigError, match=r"^s: 'x.gain' must be positive, got -1.0$"):
+        build(BadDefault, {}, prefix="x.", source="s")
+    with pytest.raises(ConfigError, match=r"^scenario: 'gain' must be positive, got -1.0$"):
+        build(BadDefault, {})  # the default source
+
+    @dataclass(frozen=True)
+    class Unsupported:
+        table: dict | None = None
+
+    with pytest.raises(TypeError, match=r"^unsupported schema type <class 'dict'> for table$"):
+        build(Unsupported, {"table": {}})

@@ -1,13 +1,24 @@
 """Every key of a scenario, against values that make no physical sense, written here by hand from
 what each key means (not read from the schema): a rule dropped from a spec is caught here, and a
-key added without a line here fails the coverage test. Each refusal must name its dotted key."""
+key added without a line here fails the coverage test. Each refusal must name its dotted key, and
+its whole message is compared with the one stored in tests/data/config_messages.json (what the user
+reads; rewrite it after a deliberate change with SCANBOT_UPDATE_GOLDEN=1). The checks that relate
+two keys are tried on both sides of their limit."""
 
 from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
 
 import pytest
 
 from scanbot.config import Scenario, leaf_keys, with_setting
 from scanbot.errors import ConfigError
+
+MESSAGES = Path(__file__).parent / "data" / "config_messages.json"
+UPDATE = os.environ.get("SCANBOT_UPDATE_GOLDEN") == "1"
+SOURCE = "the test"  # with_setting's source leads every message; the key must come from the check
 
 BOOL = "yes"  # a string where true/false is expected
 
@@ -99,7 +110,7 @@ INVALID: dict[str, list] = {
     "calibration.use_truth": [BOOL],
     "calibration.inject_error.translation_m": [[0.0, 0.0]],
     "calibration.inject_error.rpy_deg": [[0.0]],
-    "segmentation.hsv_low": [[0, 0], [0, 0, 300]],
+    "segmentation.hsv_low": [[0, 0], [0, 0, 300], ["h", 0, 0]],
     "segmentation.hsv_high": [[180, 255], [400, 255, 255]],
     "segmentation.min_pixels": [0, -50],
     "segmentation.grow_fraction": [-0.1, 1.5],
@@ -117,9 +128,9 @@ INVALID: dict[str, list] = {
     "reconstruction.sor_neighbors": [0],
     "reconstruction.sor_std_ratio": [0.0],
     "reconstruction.normal_radius_m": [0.0],
-    "estimation.estimators": [[], ["sift"]],
-    "estimation.fusion": [["voting"]],
-    "estimation.single_frame": [-1],
+    "estimation.estimators": [[], ["sift"], ["pca", "pca"], "pca"],
+    "estimation.fusion": [["voting"], ["ransac", "ransac"]],
+    "estimation.single_frame": [-1, "middle", 140],  # 140: the default scan has frames 0..139
     "estimation.candidates_per_view": [0],
     "estimation.model_spacing_m": [0.0],
     "estimation.workers": [0, 1000],
@@ -183,6 +194,76 @@ INVALID.update(
 
 CASES = [(key, value) for key, values in INVALID.items() for value in values]
 
+HSV_BOTH = {"hsv_low": [0, 0, 0], "hsv_high": [179, 255, 255]}  # a section: the two come together
+# checks relating two keys: (settings applied first, key, value refused)
+RELATED: list[tuple[dict, str, object]] = [
+    # both HSV bounds given: each channel within H 0..179, S and V 0..255
+    *[
+        ({"segmentation": HSV_BOTH}, key, value)
+        for key in ("segmentation.hsv_low", "segmentation.hsv_high")
+        for value in ([180, 0, 0], [0, 256, 0], [0, 0, 256], [-1, 0, 0], [0, -1, 0])
+    ],
+    ({}, "segmentation.hsv_high", [179, 255, 255]),  # without hsv_low
+    ({}, "camera.fy", 570.8),  # fx is 570.3: MuJoCo's pixels are square
+    ({"camera": {"fx": 1e-9, "fy": 1e-9}}, "camera.fy", 2e-9),  # a difference of exactly the tolerance
+    ({}, "camera.cx", 320.0),  # the centre of 640 columns is 319.5
+    ({}, "camera.cy", 240.0),
+    ({"camera.width": 320, "camera.height": 240}, "camera.cx", 319.5),  # the default's centre
+    ({}, "camera.max_range_m", 0.35),  # equal to min_range_m
+    ({}, "calibration.board.marker_m", 0.04),  # equal to square_m
+    ({}, "calibration.board.dictionary", "CharucoBoard"),  # in cv2.aruco, but no dictionary
+    ({"trajectory.duration_s": 5.0}, "trajectory.frames", 152),  # 5 s at 30 Hz: frames 0..150
+    ({}, "trajectory.keyframes", 141),
+    ({"trajectory.frames": 50}, "estimation.single_frame", 50),
+]
+# the same checks at their limit, accepted
+ACCEPTED: list[tuple[dict, str, object]] = [
+    ({"segmentation": HSV_BOTH}, "segmentation.hsv_low", [179, 255, 255]),
+    ({"segmentation": HSV_BOTH}, "segmentation.hsv_high", [0, 0, 0]),
+    ({}, "camera.fy", 570.3),
+    ({}, "camera.cx", 319.5),
+    ({}, "camera.cy", 239.5),
+    ({"camera.width": 320, "camera.height": 240}, "camera.cx", 159.5),
+    ({"camera.width": 320, "camera.height": 240}, "camera.cy", 119.5),
+    ({}, "camera.max_range_m", 0.3501),
+    ({}, "calibration.board.marker_m", 0.0399),
+    ({}, "calibration.board.dictionary", "DICT_4X4_50"),
+    ({}, "calibration.distance_range_m", [0.45, 0.45]),
+    ({"trajectory.duration_s": 5.0}, "trajectory.frames", 151),
+    ({}, "trajectory.keyframes", 140),
+    ({"trajectory.frames": 50}, "estimation.single_frame", 49),
+]
+
+
+def _refusal(settings: dict, key: str, value) -> str:
+    scenario = Scenario()
+    for k, v in settings.items():
+        scenario = with_setting(scenario, k, v)
+    with pytest.raises(ConfigError) as info:
+        with_setting(scenario, key, value, source=SOURCE)
+    return str(info.value)
+
+
+@pytest.fixture(scope="module")
+def messages():
+    stored = json.loads(MESSAGES.read_text()) if MESSAGES.exists() and not UPDATE else {}
+    seen: dict[str, str] = {}
+    yield stored, seen
+    if UPDATE:
+        MESSAGES.write_text(json.dumps(dict(sorted(seen.items())), indent=1) + "\n")
+
+
+def _check_message(messages, case: str, key: str, message: str) -> None:
+    stored, seen = messages
+    seen[case] = message
+    # the message names the dotted key ('objects.0.rgb' as 'objects[0].rgb')
+    shown = key.replace("objects.0", "objects[0]")
+    assert message.startswith(f"{SOURCE}: "), message
+    assert shown in message.removeprefix(f"{SOURCE}: "), message
+    if not UPDATE:
+        assert case in stored, f"no stored message for {case}: run with SCANBOT_UPDATE_GOLDEN=1"
+        assert message == stored[case]
+
 
 def test_every_key_of_a_scenario_has_its_invalid_values_here():
     keys = set(leaf_keys(Scenario().to_dict()))
@@ -191,9 +272,28 @@ def test_every_key_of_a_scenario_has_its_invalid_values_here():
 
 
 @pytest.mark.parametrize(("key", "value"), CASES, ids=[f"{k}={v}" for k, v in CASES])
-def test_an_invalid_value_is_refused_naming_its_key(key, value):
-    with pytest.raises(ConfigError) as info:
-        with_setting(Scenario(), key, value)
-    # the message names the dotted key ('objects.0.rgb' as 'objects[0].rgb')
-    shown = key.replace("objects.0", "objects[0]")
-    assert shown in str(info.value), str(info.value)
+def test_an_invalid_value_is_refused_naming_its_key(messages, key, value):
+    _check_message(messages, f"{key}={value}", key, _refusal({}, key, value))
+
+
+def _case_id(settings: dict, key: str, value) -> str:
+    return (
+        ",".join(f"{k}={v}" for k, v in settings.items()) + (" then " if settings else "") + f"{key}={value}"
+    )
+
+
+@pytest.mark.parametrize(("settings", "key", "value"), RELATED, ids=[_case_id(*c) for c in RELATED])
+def test_a_value_breaking_a_check_between_keys_is_refused_naming_its_key(messages, settings, key, value):
+    _check_message(messages, _case_id(settings, key, value), key, _refusal(settings, key, value))
+
+
+@pytest.mark.parametrize(("settings", "key", "value"), ACCEPTED, ids=[_case_id(*c) for c in ACCEPTED])
+def test_a_value_at_the_limit_of_a_check_between_keys_is_accepted(settings, key, value):
+    scenario = Scenario()
+    for k, v in {**settings, key: value}.items():
+        scenario = with_setting(scenario, k, v)
+    section, _, leaf = key.rpartition(".")
+    node = scenario
+    for part in section.split("."):
+        node = getattr(node, part)
+    assert getattr(node, leaf) == (tuple(value) if isinstance(value, list) else value)

@@ -95,6 +95,44 @@ def test_merge_and_difference_are_inverse_on_mappings():
     assert base == {"a": {"b": 1, "c": [1, 2]}, "d": 2}  # inputs untouched
 
 
+def test_merge_and_difference_share_no_list_or_mapping_with_their_inputs():
+    # a preset's nested values must not change when a merged scenario's data is edited
+    base = {"kept": {"x": [1]}, "both": {"y": [2]}, "list": 0}
+    over = {"both": {"z": [3]}, "new": {"w": [4]}, "list": [[5]]}
+    merged = merge(base, over)
+    for path in (("kept", "x"), ("both", "y"), ("both", "z"), ("new", "w"), ("list", 0)):
+        node = merged
+        for part in path:
+            node = node[part]
+        node.append(9)
+    assert base == {"kept": {"x": [1]}, "both": {"y": [2]}, "list": 0}
+    assert over == {"both": {"z": [3]}, "new": {"w": [4]}, "list": [[5]]}
+    data = {"new": {"w": [4]}, "changed": [[1]], "nested": {"v": [[2]]}}
+    diff = difference(data, {"changed": [[0]], "nested": {"v": [[3]]}})
+    for node in (diff["new"]["w"], diff["changed"][0], diff["nested"]["v"][0]):
+        node.append(9)
+    assert data == {"new": {"w": [4]}, "changed": [[1]], "nested": {"v": [[2]]}}
+    whole = [[1]]
+    assert difference(whole, [[2]]) == [[1]] and difference(whole, [[2]])[0] is not whole[0]
+
+
+def test_a_mapping_meeting_a_value_is_replaced_whole_in_merge_and_difference():
+    assert merge({"a": {"b": 1}}, {"a": 3}) == {"a": 3}
+    assert merge({"a": 3}, {"a": {"b": 1}}) == {"a": {"b": 1}}
+    assert merge({"a": 1}, None) is None and merge(None, {"a": 1}) == {"a": 1}
+    assert difference({"a": 1}, 3) == {"a": 1} and difference(3, {"a": 1}) == 3
+    assert difference({"a": {}}, {"a": 3}) == {"a": {}}  # an empty section differs from a value
+    assert difference(3, 4) == 3
+
+
+def test_a_section_given_as_a_value_under_a_preset_is_refused_naming_it():
+    # the realistic preset sets camera keys: a file's `camera: 3` meets a mapping there
+    with pytest.raises(ConfigError, match=r"^scenario: 'camera' must be a mapping of keys, got int$"):
+        scenario_from_dict({"preset": "realistic", "camera": 3})
+    with pytest.raises(ConfigError, match=r"^scenario: 'noise' must be a mapping of keys, got NoneType$"):
+        scenario_from_dict({"preset": "realistic", "noise": None})
+
+
 def test_every_key_of_the_realistic_preset_belongs_to_exactly_one_error_source():
     listed = [key for keys in REALISTIC_SOURCES.values() for key in keys]
     assert sorted(listed) == sorted(leaf_keys(PRESETS["realistic"]))

@@ -48,11 +48,10 @@ def refine_pose(
     model: ModelCloud,
     *,
     max_correspondence_m: float | tuple[float, ...],
-    iterations: int = 30,
-    max_points: int = 500,
-    inlier_ratio: float = 0.9,
-    max_normal_angle_deg: float = 60.0,
-    neighbours: int = 1,
+    iterations: int,
+    max_points: int,
+    inlier_ratio: float,
+    max_normal_angle_deg: float,
     tol_m: float = 1e-5,
     tol_rad: float = 1e-4,
 ) -> tuple[np.ndarray, float, float]:
@@ -74,22 +73,16 @@ def refine_pose(
             n_src = normals_base @ T[:3, :3].T
             # in 6D, a kept match lies within the reach and within max_normal_angle_deg of normal
             bound = np.hypot(distance, NORMAL_WEIGHT_M * np.sqrt(2 - 2 * cos_max))
-            d6, idx = tree.query(
-                np.hstack([p, NORMAL_WEIGHT_M * n_src]), k=neighbours, distance_upper_bound=bound
-            )
-            idx = np.where(np.isfinite(d6), idx, 0).reshape(len(p), -1)
-            found = np.isfinite(d6).reshape(len(p), -1)
-            # the nearest of the k candidates whose normal agrees and that lies within reach
-            near = found & (np.linalg.norm(model.points[idx] - p[:, None, :], axis=-1) < distance)
-            agree = near & ((model.normals[idx] * n_src[:, None, :]).sum(-1) > cos_max)
-            safe = idx
-            has = agree.any(axis=1)
-            if has.sum() < 6:
+            d6, idx = tree.query(np.hstack([p, NORMAL_WEIGHT_M * n_src]), distance_upper_bound=bound)
+            found = np.isfinite(d6)
+            idx = np.where(found, idx, 0)
+            # the nearest in 6D counts if it lies within reach and its normal agrees
+            near = found & (np.linalg.norm(model.points[idx] - p, axis=-1) < distance)
+            agree = near & ((model.normals[idx] * n_src).sum(-1) > cos_max)
+            if agree.sum() < 6:
                 break
-            first = np.argmax(agree, axis=1)
-            rows = np.nonzero(has)[0]
-            q = model.points[safe[rows, first[rows]]]
-            n = model.normals[safe[rows, first[rows]]]
+            rows = np.nonzero(agree)[0]
+            q, n = model.points[idx[rows]], model.normals[idx[rows]]
             src = p[rows]
             r = ((src - q) * n).sum(1)
             keep = np.argsort(np.abs(r))[: max(6, int(inlier_ratio * len(r)))]

@@ -90,6 +90,50 @@ def test_icp_constraints_name_the_directions_a_surface_leaves_free():
     assert sphere["translation"]["eigenvalue_ratio"] > 0.9 and sphere["rotation"]["eigenvalue_ratio"] < 1e-12
 
 
+def test_icp_constraints_against_closed_forms_and_unmoved_by_where_the_cloud_lies():
+    from scanbot.estimators.refine import icp_constraints
+
+    rng = np.random.default_rng(2)
+    # three faces of a box with 100, 200 and 400 points: the translation normal matrix is
+    # diag(100, 200, 400) / 700, so the smallest-to-largest eigenvalue ratio is 1/4, along x
+    faces = []
+    for axis, count in ((0, 100), (1, 200), (2, 400)):
+        p = rng.uniform(0.0, 0.05, (count, 3))
+        p[:, axis] = 0.0
+        faces.append((p, np.tile(np.eye(3)[axis], (count, 1))))
+    points = np.vstack([f[0] for f in faces])
+    normals = np.vstack([f[1] for f in faces])
+    box = icp_constraints(points, normals)
+    assert np.isclose(box["translation"]["eigenvalue_ratio"], 0.25, rtol=1e-12)
+    assert np.isclose(abs(box["translation"]["weakest_direction_base"][0]), 1.0)
+    # moving the cloud does not change how ICP is constrained (rotation is about its centroid)
+    moved = icp_constraints(points + [0.4, -0.3, 0.7], normals)
+    for key in ("translation", "rotation"):
+        assert np.isclose(moved[key]["eigenvalue_ratio"], box[key]["eigenvalue_ratio"], rtol=1e-9)
+        assert np.isclose(
+            abs(np.dot(moved[key]["weakest_direction_base"], box[key]["weakest_direction_base"])), 1.0
+        )
+
+
+def test_free_space_violation_asks_the_clouds_depth_images_about_the_model_at_the_pose():
+    from types import SimpleNamespace
+
+    from scanbot.estimators.refine import free_space_violation
+
+    model = make_estimator("ppf", "pvc_tee").model
+    asked = []
+
+    class Recording:
+        def violation(self, T_base_obj, points_obj, normals_obj):
+            asked.append((T_base_obj, points_obj, normals_obj))
+            return 0.125
+
+    assert free_space_violation(SimpleNamespace(free_space=Recording()), T_TRUE, model) == 0.125
+    ((T, points, normals),) = asked
+    assert T is T_TRUE and points is model.points and normals is model.normals
+    assert free_space_violation(SimpleNamespace(free_space=None), T_TRUE, model) is None
+
+
 def test_the_estimators_report_the_profiles_weak_axis():
     info, obs = seen_from_above("profile")
     details = make_estimator("ppf", "profile").estimate_cloud(obs).details

@@ -1,0 +1,86 @@
+"""The estimators' ICP (scanbot/estimators/refine.py) on its own: a known pose recovered through
+gross outliers, its fitness counting exactly the points on the surface, and what it does with too
+few correspondences."""
+
+import numpy as np
+import pytest
+
+from scanbot.config import IcpSpec
+from scanbot.estimators.refine import refine_pose
+from scanbot.geometry.se3 import make_T, rpy_to_R
+from tests.helpers import errors, make_estimator, posed_cloud
+
+T_TRUE = make_T(rpy_to_R(np.radians([10.0, -20.0, 140.0])), np.array([0.55, -0.02, 0.04]))
+T_START = T_TRUE @ make_T(rpy_to_R(np.radians([1.2, -0.8, 1.5])), np.array([0.003, -0.002, 0.002]))
+ICP = IcpSpec()
+
+
+def _refine(points, normals, model, T=T_START, **changes):
+    d = model.info.diameter_m
+    args = {
+        "max_correspondence_m": tuple(f * d for f in ICP.coarse_fractions),
+        "iterations": 30,
+        "max_points": len(points),
+        "inlier_ratio": ICP.inlier_ratio,
+        "max_normal_angle_deg": ICP.max_normal_angle_deg,
+    }
+    return refine_pose(T, points, normals, model, **{**args, **changes})
+
+
+@pytest.fixture(scope="module")
+def tee():
+    # the side of the tee a camera above it sees, noise free: ICP's minimum is the truth itself
+    info, obs = posed_cloud("pvc_tee", T_TRUE, stride=2, camera_base=T_TRUE[:3, 3] + [0.0, 0.0, 0.5])
+    return info, obs, make_estimator("ppf", "pvc_tee").model
+
+
+def _gross_outliers(points, count, min_gap_m, rng):
+    """Points in the cloud's box grown by 3 cm, each at least min_gap_m from every cloud point."""
+    from scipy.spatial import cKDTree
+
+    lo, hi = points.min(0) - 0.03, points.max(0) + 0.03
+    out = np.empty((0, 3))
+    tree = cKDTree(points)
+    while len(out) < count:
+        c = rng.uniform(lo, hi, (4 * count, 3))
+        out = np.vstack([out, c[tree.query(c)[0] > min_gap_m]])
+    return out[:count]
+
+
+def test_a_known_pose_is_recovered_through_twelve_percent_gross_outliers(tee):
+    info, obs, model = tee
+    rng = np.random.default_rng(3)
+    n_out = int(0.12 * len(obs.points_base) / 0.88)
+    gap = ICP.coarse_fractions[0] * info.diameter_m  # beyond the widest reach: never matched
+    outliers = _gross_outliers(obs.points_base, n_out, gap, rng)
+    normals = rng.normal(size=outliers.shape)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    points = np.vstack([obs.points_base, outliers])
+    T, fitness, rmse = _refine(points, np.vstack([obs.normals_base, normals]), model)
+    err = errors(T, T_TRUE, info)
+    assert err.trans_err_mm < 0.1 and err.rot_err_deg < 0.05, err
+    # fitness: the share of points with a surface point in reach, so the outliers' share is missing
+    assert fitness == pytest.approx(len(obs.points_base) / len(points), abs=1e-9)
+    assert rmse < 1e-5  # noise free: the kept residuals vanish at the truth
+
+
+def test_every_step_is_kept_within_the_reach_and_the_result_converges_to_the_truth(tee):
+    info, obs, model = tee
+    # one pass at 3 % of the diameter from 3 mm off: the steps may not jump beyond the reach
+    T, fitness, _ = _refine(
+        obs.points_base, obs.normals_base, model, max_correspondence_m=0.03 * info.diameter_m
+    )
+    err = errors(T, T_TRUE, info)
+    assert err.trans_err_mm < 0.01 and err.rot_err_deg < 0.005, err
+    assert fitness == pytest.approx(1.0)
+
+
+def test_with_fewer_than_six_correspondences_the_pose_is_left_as_it_was(tee):
+    info, obs, model = tee
+    far = obs.points_base + [0.0, 0.0, 0.5]  # half a metre above the model: nothing in reach
+    T, fitness, rmse = _refine(far, obs.normals_base, model)
+    assert np.allclose(T, T_START, atol=1e-12) and fitness == 0.0 and rmse == np.inf
+    # six points in reach are enough for a step (six unknowns)
+    pick = np.linspace(0, len(obs.points_base) - 1, 6).astype(int)
+    T6, fitness6, _ = _refine(obs.points_base[pick], obs.normals_base[pick], model, iterations=1)
+    assert not np.allclose(T6, T_START, atol=1e-9) and fitness6 == 1.0
