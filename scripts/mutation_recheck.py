@@ -38,10 +38,25 @@ TESTS = {
         "tests/test_presets.py",
     ],
     "scanbot.geometry": ["tests/geometry", "tests/test_properties.py"],
+    # a module's own tests where the package's would take minutes a mutant (the longest prefix wins)
+    "scanbot.estimators.line2d_library": [
+        "tests/estimators/test_line2d_library.py",
+        "tests/estimators/test_line2d.py",
+    ],
+    "scanbot.estimators.refine": [
+        "tests/estimators/test_refine.py",
+        "tests/estimators/test_shapes.py",
+        "tests/estimators/test_coarse.py",
+    ],
     "scanbot.estimators": ["tests/estimators", "tests/test_golden.py"],
     "scanbot.fusion": ["tests/fusion", "tests/test_properties.py", "tests/test_golden.py"],
     "scanbot.evaluation": ["tests/evaluation", "tests/test_properties.py", f"{GOLDEN}[metrics/tee]"],
-    "scanbot.sim.noise": ["tests/sim/test_noise.py", f"{GOLDEN}[noise/depth]"],
+    "scanbot.sim.noise": [
+        "tests/sim/test_noise.py",
+        f"{GOLDEN}[noise/depth]",
+        f"{GOLDEN}[noise/depth-realistic]",
+        f"{GOLDEN}[noise/rgb]",
+    ],
 }
 
 
@@ -54,9 +69,9 @@ def tree_digest(root: Path) -> str:
 
 
 def tests_for(mutant: str) -> list[str]:
-    for prefix, tests in TESTS.items():
+    for prefix in sorted(TESTS, key=len, reverse=True):
         if mutant.startswith(prefix + "."):
-            return tests
+            return TESTS[prefix]
     return ["tests"]
 
 

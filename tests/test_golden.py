@@ -19,14 +19,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scanbot.config import FUSION_SPECS, CameraSpec, DepthNoiseSpec
+from scanbot.config import FUSION_SPECS, CameraSpec, DepthNoiseSpec, RgbNoiseSpec
 from scanbot.estimators import model_cloud
 from scanbot.evaluation.metrics import pose_errors
 from scanbot.fusion import STRATEGIES
 from scanbot.geometry.camera import Intrinsics
 from scanbot.geometry.se3 import make_T, rpy_to_R, transform_points
 from scanbot.models import get_model
-from scanbot.sim.noise import apply_depth_noise
+from scanbot.sim.noise import apply_depth_noise, apply_rgb_noise
 from tests.fusion.test_outliers import arc_views
 from tests.helpers import cloud, make_estimator
 
@@ -75,19 +75,39 @@ def few_views_case(strategy: str) -> dict:
     return {"T_base_obj": result.T_base_obj.tolist(), "confidence": result.confidence}
 
 
-def noise_case() -> dict:
+def noise_case(realistic: bool = False) -> dict:
+    """The default depth noise on a slanted plane with a box in front; ``realistic`` adds the
+    realistic preset's distortion (a fixed unit-RMS pattern here) and flying pixels, and random
+    dropout, so that every step of apply_depth_noise runs."""
     intr = Intrinsics(width=160, height=120, fx=142.575, fy=142.575, cx=79.5, cy=59.5)
     u, v = np.meshgrid(np.arange(160), np.arange(120))
     depth = (0.6 + 0.002 * u + 0.001 * v).astype(np.float32)  # a slanted plane, 0.6-1.0 m
     depth[40:80, 60:100] -= 0.05  # a box in front of it: edges
+    spec, distortion = DepthNoiseSpec(), None
+    if realistic:
+        spec = DepthNoiseSpec(distortion_m=0.002, flying_pixels=0.3, random_dropout=0.02)
+        pattern = np.sin(u / 23.0) * np.cos(v / 17.0) + 0.3
+        distortion = (pattern / np.sqrt(np.mean(pattern**2))).astype(np.float32)
     out = apply_depth_noise(
-        depth, intr=intr, camera=CameraSpec(), spec=DepthNoiseSpec(), rng=np.random.default_rng(3)
+        depth, intr=intr, camera=CameraSpec(), spec=spec, rng=np.random.default_rng(3), distortion=distortion
     )
     return {
         "mean_m": float(out[out > 0].mean()),
         "std_residual_m": float((out - depth)[out > 0].std()),
         "dropped": int((out == 0).sum()),
         "samples_m": out[::17, ::23].ravel().tolist(),
+    }
+
+
+def rgb_noise_case() -> dict:
+    """Sensor noise on a ramp from black to white: it saturates at both ends."""
+    rgb = np.repeat(np.linspace(0, 255, 96).astype(np.uint8)[None, :, None], 3, axis=2).repeat(8, axis=0)
+    out = apply_rgb_noise(rgb, spec=RgbNoiseSpec(sigma=2.0), rng=np.random.default_rng(5))
+    diff = out.astype(int) - rgb
+    return {
+        "mean_diff": float(diff.mean()),
+        "std_diff": float(diff.std()),
+        "samples": out[::3, ::7, 0].ravel().tolist(),
     }
 
 
@@ -109,6 +129,8 @@ CASES = {
     **{f"fusion/{s}": (fusion_case, (s,)) for s in sorted(STRATEGIES)},
     **{f"fusion-3-views/{s}": (few_views_case, (s,)) for s in sorted(STRATEGIES)},
     "noise/depth": (noise_case, ()),
+    "noise/depth-realistic": (noise_case, (True,)),
+    "noise/rgb": (rgb_noise_case, ()),
     "metrics/tee": (metrics_case, ()),
 }
 

@@ -129,6 +129,12 @@ def test_estimate_view_gives_base_frame_candidates_scored_in_0_1_and_a_trace():
     err = errors(polished.best, T_base_obj, info)
     assert err.rot_err_deg < 0.1 and err.trans_err_mm < 0.1
     assert [s for _, s in polished.candidates] == scores[: len(polished.candidates)]
+    # each polished candidate keeps the match it started from, and the trace of the matches
+    assert [T.tolist() for T in polished.coarse] == [
+        T.tolist() for T, _ in e.candidates[: len(polished.coarse)]
+    ]
+    assert len(polished.coarse) == len(polished.candidates) and polished.trace == e.trace
+    assert 0 < polished.time_s < 60
 
 
 def test_estimate_view_without_a_match_says_why():
@@ -158,3 +164,35 @@ def test_line2d_refuses_point_clouds_and_every_estimator_checks_them_first():
     assert est.estimate_cloud(ObjectCloud(bad, model.normals)).no_estimate_reason == (
         "the object cloud holds non-finite points"
     )
+
+
+def test_pose_recovery_holds_off_the_optical_axis_and_for_a_model_off_its_origin(tmp_path, monkeypatch):
+    # the tee's mesh 40 / -25 / 10 mm off its origin (templates aim at its bounding-box centre),
+    # seen 9 degrees off the optical axis (the match's ray turns the template's rotation)
+    import shutil
+
+    from tests.test_catalogue import REPO, offset_origin
+
+    models = tmp_path / "models"
+    shutil.copytree(REPO / "models", models)
+    monkeypatch.setenv("SCANBOT_MODELS_DIR", str(models))
+    offset_origin(models)
+    info = get_model("pvc_tee")
+    assert np.linalg.norm(info.centre_m) > 0.045
+    lib = load_or_build_library(info, INTR, SPEC, (0.45,), progress=False)
+    direction = view_directions(SPEC.subdivisions, SPEC.min_elevation_deg)[2]
+    T_obj_cam = look_at(info.centre_m + 0.48 * direction, info.centre_m) @ make_T(
+        rpy_to_R(np.radians([1.0, 9.0, 3.0])), np.zeros(3)
+    )
+    rgb, depth = render(info, T_obj_cam)
+    u = (depth > 0).nonzero()[1].mean()
+    assert abs(u - INTR.cx) > 50  # the object is well off the image centre
+    matches = match_frame(lib, rgb, depth, INTR, SPEC)
+    assert matches
+    T_est, T_true = matches[0].T_cam_obj, inv_T(T_obj_cam)
+    assert errors(T_est, T_true, info).rot_err_deg < 5.0
+    # where the bounding-box centre lies (the origin is 48 mm from it, so 3 degrees of in-plane
+    # quantization move the origin 2.5 mm more): within 4 pixels of match position at 0.48 m,
+    # which is what a template at its own pose, only 3 cm farther, gives (5 mm)
+    centre_err_m = np.linalg.norm((T_est - T_true)[:3] @ np.append(info.centre_m, 1.0))
+    assert centre_err_m < 4 * 0.48 / INTR.fx, centre_err_m

@@ -68,9 +68,14 @@ def test_ppf_recovers_a_known_pose_of_a_noise_free_model_cloud(name, partial):
     if partial:  # what a camera above sees
         keep = ((np.array([0.5, 0.05, 0.6]) - pts) * nrm).sum(1) > 0
         pts, nrm = pts[keep], nrm[keep]
-    est = make_estimator("ppf", name).estimate_cloud(cloud(pts, nrm))
+    ppf = make_estimator("ppf", name)
+    est = ppf.estimate_cloud(cloud(pts, nrm))
     err = errors(est.best, T, info)
     assert err.rot_err_deg < 0.5 and err.trans_err_mm < 1.0
+    d = est.details
+    assert d["model_points"] == len(ppf.table.points) and 6 <= d["scene_points"] <= len(pts)
+    assert 1 <= d["clusters"] and d["top_votes"] > 0
+    assert d["icp_fitness"] == est.candidates[0][1] and 0 <= d["icp_rmse_mm"] < 0.5
 
 
 def test_table_is_cached_and_a_corrupt_cache_is_rebuilt(cache):
@@ -98,7 +103,14 @@ def test_no_estimate_reasons():
     assert tiny.best is None and "needs at least 30" in tiny.no_estimate_reason
     rng = np.random.default_rng(0)
     dot = ppf.estimate_cloud(cloud(rng.normal(0, 1e-4, (60, 3)), np.tile([0.0, 0.0, 1.0], (60, 1))))
-    assert dot.best is None and "subsampling" in dot.no_estimate_reason
+    step_mm = ppf.table.dist_step * 1000
+    assert dot.best is None and dot.candidates == [] and dot.time_s >= 0
+    assert dot.no_estimate_reason == f"1 points after {step_mm:.1f} mm subsampling, PPF needs 6"
+    # points a metre apart: no pair is as close as the model is wide, so nothing votes
+    far = np.c_[np.arange(60.0), np.zeros(60), np.zeros(60)]
+    apart = ppf.estimate_cloud(cloud(far, np.tile([0.0, 0.0, 1.0], (60, 1))))
+    assert apart.best is None and apart.candidates == []
+    assert apart.no_estimate_reason == "no scene point pair matched the model's features"
 
 
 def test_estimator_names():

@@ -41,3 +41,54 @@ def test_a_box_with_nearly_equal_sides_has_the_23_turns_of_the_cube_as_near_symm
     # a long box has none: its eigenvalues are far apart; a square rod has the 7 of its section
     assert near_symmetries(box_surface([0.21, 0.1, 0.062]), threshold=0.75) == []
     assert len(near_symmetries(box_surface([0.16, 0.04, 0.04]), threshold=0.75)) == 7
+
+
+def test_principal_axes_of_a_known_ellipsoid_are_a_proper_rotation_largest_first():
+    from scanbot.geometry.se3 import rpy_to_R
+    from scanbot.geometry.symmetry import principal_axes
+
+    rng = np.random.default_rng(4)
+    R0 = rpy_to_R(np.radians([30.0, -50.0, 120.0]))
+    local = rng.normal(size=(20000, 3)) * [0.03, 0.02, 0.01]  # standard deviations along x, y, z
+    local -= local.mean(axis=0)
+    local = local @ np.linalg.inv(np.linalg.cholesky(np.cov(local.T))).T * [0.03, 0.02, 0.01]
+    centre = np.array([0.4, -0.1, 0.2])
+    T, eigval = principal_axes(local @ R0.T + centre)
+    assert np.allclose(T[:3, 3], centre, atol=1e-12)
+    np.testing.assert_allclose(eigval, [0.03**2, 0.02**2, 0.01**2], rtol=1e-9)
+    R = T[:3, :3]
+    assert np.isclose(np.linalg.det(R), 1.0, atol=1e-12)
+    # each axis is the generating one up to its sign (a proper rotation fixes the third's)
+    np.testing.assert_allclose(np.abs(np.sum(R * R0, axis=0)), 1.0, atol=1e-9)
+
+
+def test_axes_count_as_tied_from_the_threshold_on_inclusive():
+    from scanbot.geometry.symmetry import tied_axes
+
+    # ratios lambda2 / lambda1 = 3 / 4 and lambda3 / lambda2 = 1 / 3
+    assert tied_axes(np.array([4.0, 3.0, 1.0]), 0.75) == [True, False]
+    assert tied_axes(np.array([4.0, 3.0, 1.0]), 0.76) == [False, False]
+
+
+def test_median_pose_is_the_medoid_modulo_the_symmetries_with_the_median_translation():
+    from scanbot.geometry.se3 import make_T, rpy_to_R
+    from scanbot.geometry.symmetry import median_pose
+
+    def about_z(deg, t=(0.0, 0.0, 0.0)):
+        return make_T(rpy_to_R(np.radians([0.0, 0.0, deg])), np.asarray(t, float))
+
+    # summed angles to the others: 40 -> 158, 0 -> 44, 1 -> 43, 2 -> 44, -1 -> 47: 1 deg wins
+    poses = [about_z(40, (0.5, 0, 0)), about_z(0, (0.1, 0, 0)), about_z(1, (0.2, 0, 0)),
+             about_z(2, (0.4, 0, 0)), about_z(-1, (0.3, 0, 0))]  # fmt: skip
+    med = median_pose(poses)
+    np.testing.assert_allclose(med[:3, :3], poses[2][:3, :3], atol=1e-12)
+    np.testing.assert_allclose(med[:3, 3], [0.3, 0.0, 0.0], atol=1e-12)  # component-wise median
+    # under a half turn about z, 181 deg counts as 1 deg: the medoid is that given pose itself,
+    # and its translation (the half turn is about the origin) stays the median
+    half = about_z(180)
+    turned = [*poses[:2], poses[2] @ half, *poses[3:]]
+    med_sym = median_pose(turned, [np.eye(4), half])
+    np.testing.assert_allclose(med_sym[:3, :3], turned[2][:3, :3], atol=1e-12)
+    np.testing.assert_allclose(med_sym[:3, 3], [0.3, 0.0, 0.0], atol=1e-12)
+    # without the symmetry the turned pose is 180 deg from the rest and cannot be the medoid
+    assert not np.allclose(median_pose(turned)[:3, :3], turned[2][:3, :3])
