@@ -3,10 +3,14 @@
 mutmut forks every mutant's test run from a process that has already imported scanbot, so code
 that runs at import time (the config's rule factories such as ``at_least(2)``, field defaults,
 registries) is never run mutated: such mutants come out "survived" or "no tests" although a test
-would catch them. This pass runs pytest in ``mutants/`` with ``MUTANT_UNDER_TEST`` set before
-anything is imported, on the tests of the mutant's package (the current tests/, copied into mutants/ first), and records
-killed/survived, with the hash of the mutated function's source (mutmut's, from its .meta
-files): a result counts on resuming only while the function is unchanged.
+would catch them. Pass 1 also let through mutants that their own tests fail when run on them
+(Table 1's, whose tests are parametrized with ids such as ``test_table1_row[(1.0, -1.0, 1.0)-row2]``;
+not traced further). This pass runs pytest
+in ``mutants/`` with ``MUTANT_UNDER_TEST`` set before anything is imported, on whole test files of
+the mutant's module (the current tests/, copied into mutants/ first), for every mutant pass 1
+did not kill, including those it never reached; it records killed/survived with the hash of the
+mutated function's source (mutmut's, from its .meta files): a result counts on resuming only
+while the function is unchanged, and a survivor only while the tests are too.
 
     python scripts/mutation_recheck.py mutants/results.txt --out mutants/recheck.txt
     python scripts/mutation_recheck.py mutants/results.txt --out mutants/recheck.txt --modules 'scanbot.config.*'
@@ -37,8 +41,23 @@ TESTS = {
         "tests/test_config_loading.py",
         "tests/test_presets.py",
     ],
-    "scanbot.geometry": ["tests/geometry", "tests/test_properties.py"],
-    # a module's own tests where the package's would take minutes a mutant (the longest prefix wins)
+    "scanbot.geometry": ["tests/geometry", "tests/test_properties.py", "tests/evaluation"],
+    # a module's own tests where the package's take a minute a mutant (the longest prefix wins)
+    "scanbot.estimators": ["tests/estimators", "tests/test_golden.py"],
+    "scanbot.estimators.pca": [
+        "tests/estimators/test_pca.py",
+        "tests/estimators/test_coarse.py",
+        "tests/estimators/test_shapes.py",
+        f"{GOLDEN}[estimator/pca/pvc_tee]",
+    ],
+    "scanbot.estimators.ppf": [
+        "tests/estimators/test_ppf.py",
+        "tests/estimators/test_coarse.py",
+        "tests/estimators/test_shapes.py",
+        f"{GOLDEN}[estimator/ppf/pvc_elbow]",
+        f"{GOLDEN}[estimator/ppf/pvc_valve]",
+    ],
+    "scanbot.estimators.line2d": ["tests/estimators/test_line2d.py"],
     "scanbot.estimators.line2d_library": [
         "tests/estimators/test_line2d_library.py",
         "tests/estimators/test_line2d.py",
@@ -47,8 +66,8 @@ TESTS = {
         "tests/estimators/test_refine.py",
         "tests/estimators/test_shapes.py",
         "tests/estimators/test_coarse.py",
+        f"{GOLDEN}[estimator/ppf/pvc_elbow]",
     ],
-    "scanbot.estimators": ["tests/estimators", "tests/test_golden.py"],
     "scanbot.fusion": ["tests/fusion", "tests/test_properties.py", "tests/test_golden.py"],
     "scanbot.evaluation": ["tests/evaluation", "tests/test_properties.py", f"{GOLDEN}[metrics/tee]"],
     "scanbot.sim.noise": [
@@ -58,6 +77,8 @@ TESTS = {
         f"{GOLDEN}[noise/rgb]",
     ],
 }
+# the order of the pass: packages with quick tests first, so that an interrupted pass has judged most
+ORDER = ["scanbot.config", "scanbot.geometry", "scanbot.evaluation", "scanbot.sim", "scanbot.fusion"]
 
 
 def tree_digest(root: Path) -> str:
@@ -131,7 +152,7 @@ def main() -> int:
         name, sep, state = line.strip().rpartition(": ")
         if (
             sep
-            and state in ("survived", "no tests")
+            and state in ("survived", "no tests", "not checked")
             and any(fnmatch.fnmatch(name, g) for g in args.modules.split(","))
         ):
             todo.append(name)
@@ -139,6 +160,7 @@ def main() -> int:
     tests = tree_digest(REPO / "tests")[:12]
     done = current_results(args.out, hashes, tests) if args.out.exists() else {}  # resume
     todo = [n for n in todo if n not in done]
+    todo.sort(key=lambda n: next((i for i, p in enumerate(ORDER) if n.startswith(p + ".")), len(ORDER)))
     if tree_digest(REPO / "tests") != tree_digest(REPO / "mutants" / "tests"):  # judge with today's tests
         shutil.rmtree(REPO / "mutants" / "tests", ignore_errors=True)
         shutil.copytree(REPO / "tests", REPO / "mutants" / "tests")
