@@ -159,7 +159,10 @@ def main() -> int:
     hashes = function_hashes()
     tests = tree_digest(REPO / "tests")[:12]
     done = current_results(args.out, hashes, tests) if args.out.exists() else {}  # resume
-    todo = [n for n in todo if n not in done]
+    from mutation_report import equivalents  # (it imports this module)
+
+    accepted, _ = equivalents(hashes)  # judged equivalent: no test can kill them
+    todo = [n for n in todo if n not in done and n not in accepted]
     todo.sort(key=lambda n: next((i for i, p in enumerate(ORDER) if n.startswith(p + ".")), len(ORDER)))
     if tree_digest(REPO / "tests") != tree_digest(REPO / "mutants" / "tests"):  # judge with today's tests
         shutil.rmtree(REPO / "mutants" / "tests", ignore_errors=True)

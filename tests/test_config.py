@@ -180,3 +180,16 @@ def test_a_long_list_stays_on_one_line_in_the_dump():
     (line,) = [x for x in text.splitlines() if "distances_m:" in x]
     assert 80 < len(line) <= 100 and line.strip().endswith("]")
     assert yaml.safe_load(text)["estimators"]["line2d"]["distances_m"] == distances
+
+
+def test_the_ppf_table_key_holds_what_training_depends_on_and_nothing_else():
+    from scanbot.config import PPFSpec
+
+    spec = PPFSpec()
+    assert spec.table_key() == {
+        "sampling_fraction": spec.sampling_fraction,
+        "angle_bins": spec.angle_bins,
+        "max_entries_per_key": spec.max_entries_per_key,
+    }
+    assert PPFSpec(max_entries_per_key=7).table_key() != spec.table_key()
+    assert PPFSpec(refine_clusters=2, alpha_bins=24).table_key() == spec.table_key()

@@ -69,3 +69,13 @@ def test_look_at_points_z_at_target_with_y_down():
     assert np.allclose(T[:3, 2], [1, 0, 0])
     assert np.allclose(T[:3, 1], [0, 0, -1])
     assert np.isclose(np.linalg.det(T[:3, :3]), 1.0)
+
+
+def test_depth_to_points_skips_pixels_without_depth_inside_the_mask():
+    intr = Intrinsics(width=8, height=6, fx=10.0, fy=10.0, cx=3.5, cy=2.5)
+    depth = np.full((6, 8), 0.5, np.float32)
+    depth[2, 3] = 0.0  # no measurement, though inside the mask
+    mask = np.zeros((6, 8), bool)
+    mask[1:4, 2:6] = True
+    points = intr.depth_to_points(depth, mask)
+    assert len(points) == mask.sum() - 1 and np.all(points[:, 2] == 0.5)
