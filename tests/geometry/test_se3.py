@@ -31,3 +31,12 @@ def test_the_nearest_rotation_of_a_stretched_rotation_is_the_rotation_and_a_refl
     P = project_to_so3(M)
     assert np.isclose(np.linalg.det(P), 1.0) and np.allclose(P.T @ P, np.eye(3), atol=1e-12)
     np.testing.assert_allclose(P, R, atol=1e-12)
+
+
+def test_look_at_refuses_a_view_along_the_up_vector_saying_why():
+    import pytest
+
+    from scanbot.geometry.se3 import look_at
+
+    with pytest.raises(ValueError, match=r"^look_at: viewing direction is parallel to the up vector$"):
+        look_at(np.array([0.0, 0.0, 1.0]), np.zeros(3))

@@ -47,19 +47,21 @@ def test_principal_axes_of_a_known_ellipsoid_are_a_proper_rotation_largest_first
     from scanbot.geometry.se3 import rpy_to_R
     from scanbot.geometry.symmetry import principal_axes
 
-    rng = np.random.default_rng(4)
-    R0 = rpy_to_R(np.radians([30.0, -50.0, 120.0]))
-    local = rng.normal(size=(20000, 3)) * [0.03, 0.02, 0.01]  # standard deviations along x, y, z
-    local -= local.mean(axis=0)
-    local = local @ np.linalg.inv(np.linalg.cholesky(np.cov(local.T))).T * [0.03, 0.02, 0.01]
     centre = np.array([0.4, -0.1, 0.2])
-    T, eigval = principal_axes(local @ R0.T + centre)
-    assert np.allclose(T[:3, 3], centre, atol=1e-12)
-    np.testing.assert_allclose(eigval, [0.03**2, 0.02**2, 0.01**2], rtol=1e-9)
-    R = T[:3, :3]
-    assert np.isclose(np.linalg.det(R), 1.0, atol=1e-12)
-    # each axis is the generating one up to its sign (a proper rotation fixes the third's)
-    np.testing.assert_allclose(np.abs(np.sum(R * R0, axis=0)), 1.0, atol=1e-9)
+    for seed in range(8):  # the eigen-solver's signs vary with the cloud: a proper rotation every time
+        rng = np.random.default_rng(seed)
+        R0 = rpy_to_R(rng.uniform(-np.pi, np.pi, 3))
+        local = rng.normal(size=(5000, 3))
+        local -= local.mean(axis=0)
+        # whitened, then stretched: standard deviations exactly 3, 2 and 1 cm along x, y, z
+        local = local @ np.linalg.inv(np.linalg.cholesky(np.cov(local.T))).T * [0.03, 0.02, 0.01]
+        T, eigval = principal_axes(local @ R0.T + centre)
+        assert np.allclose(T[:3, 3], centre, atol=1e-12)
+        np.testing.assert_allclose(eigval, [0.03**2, 0.02**2, 0.01**2], rtol=1e-9)
+        R = T[:3, :3]
+        assert np.isclose(np.linalg.det(R), 1.0, atol=1e-12)
+        # each axis is the generating one up to its sign (a proper rotation fixes the third's)
+        np.testing.assert_allclose(np.abs(np.sum(R * R0, axis=0)), 1.0, atol=1e-9)
 
 
 def test_axes_count_as_tied_from_the_threshold_on_inclusive():
@@ -92,3 +94,27 @@ def test_median_pose_is_the_medoid_modulo_the_symmetries_with_the_median_transla
     np.testing.assert_allclose(med_sym[:3, 3], [0.3, 0.0, 0.0], atol=1e-12)
     # without the symmetry the turned pose is 180 deg from the rest and cannot be the medoid
     assert not np.allclose(median_pose(turned)[:3, :3], turned[2][:3, :3])
+
+
+def test_a_continuous_symmetry_about_an_offset_axis_keeps_the_axis_in_place():
+    from scanbot.geometry.symmetry import symmetry_transforms
+
+    axis, offset = np.array([0.0, 1.0, 0.0]), np.array([0.03, 0.0, -0.02])
+    transforms = symmetry_transforms([], [(axis, offset)])
+    assert len(transforms) > 8
+    on_axis = np.array([offset + s * axis for s in (-0.05, 0.0, 0.07)])
+    for T in transforms:
+        np.testing.assert_allclose(on_axis @ T[:3, :3].T + T[:3, 3], on_axis, atol=1e-12)
+
+
+def test_align_all_to_symmetric_picks_the_copy_for_a_single_non_trivial_symmetry_too():
+    from scanbot.geometry.se3 import make_T, rpy_to_R
+    from scanbot.geometry.symmetry import align_all_to_symmetric
+
+    half = make_T(rpy_to_R(np.radians([0.0, 0.0, 180.0])), np.array([0.01, 0.0, 0.0]))
+    S = np.stack([np.eye(4), half])  # the identity and one half turn: two entries
+    T = make_T(rpy_to_R(np.radians([5.0, 0.0, 178.0])), np.array([0.2, 0.1, 0.0]))
+    R, t = align_all_to_symmetric(T[None, :3, :3], T[None, :3, 3], np.eye(3), S)
+    expected = T @ half  # the copy near the identity
+    np.testing.assert_allclose(R[0], expected[:3, :3], atol=1e-12)
+    np.testing.assert_allclose(t[0], expected[:3, 3], atol=1e-12)
