@@ -50,18 +50,22 @@ def _gross_outliers(points, count, min_gap_m, rng):
 def test_a_known_pose_is_recovered_through_twelve_percent_gross_outliers(tee):
     info, obs, model = tee
     rng = np.random.default_rng(3)
-    n_out = int(0.12 * len(obs.points_base) / 0.88)
+    # 6 % of the points lifted 1-3 mm off the surface (flying pixels: within every pass's reach,
+    # so matched), and 6 % more scattered in the box beyond any reach
+    points, normals = obs.points_base.copy(), obs.normals_base.copy()
+    lifted = rng.random(len(points)) < 0.06
+    points[lifted] += normals[lifted] * rng.uniform(0.001, 0.003, (lifted.sum(), 1))
+    n_far = int(0.06 * len(points) / 0.94)
     gap = ICP.coarse_fractions[0] * info.diameter_m  # beyond the widest reach: never matched
-    outliers = _gross_outliers(obs.points_base, n_out, gap, rng)
-    normals = rng.normal(size=outliers.shape)
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    points = np.vstack([obs.points_base, outliers])
-    T, fitness, rmse = _refine(points, np.vstack([obs.normals_base, normals]), model)
+    far = _gross_outliers(obs.points_base, n_far, gap, rng)
+    far_normals = rng.normal(size=far.shape)
+    far_normals /= np.linalg.norm(far_normals, axis=1, keepdims=True)
+    T, fitness, rmse = _refine(np.vstack([points, far]), np.vstack([normals, far_normals]), model)
     err = errors(T, T_TRUE, info)
     assert err.trans_err_mm < 0.1 and err.rot_err_deg < 0.05, err
-    # fitness: the share of points with a surface point in reach, so the outliers' share is missing
-    assert fitness == pytest.approx(len(obs.points_base) / len(points), abs=1e-9)
-    assert rmse < 1e-5  # noise free: the kept residuals vanish at the truth
+    # fitness: the share of points with a surface point in reach, so the far points' share is missing
+    assert fitness == pytest.approx(len(points) / (len(points) + n_far), abs=1e-9)
+    assert rmse < 1e-4  # of the kept residuals: the lifted points are trimmed or weighed out
 
 
 def test_every_step_is_kept_within_the_reach_and_the_result_converges_to_the_truth(tee):
