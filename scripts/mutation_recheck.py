@@ -74,6 +74,7 @@ TESTS = {
         "tests/sim/test_noise.py",
         f"{GOLDEN}[noise/depth]",
         f"{GOLDEN}[noise/depth-realistic]",
+        f"{GOLDEN}[noise/depth-holes]",
         f"{GOLDEN}[noise/rgb]",
     ],
 }

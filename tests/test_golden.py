@@ -75,10 +75,11 @@ def few_views_case(strategy: str) -> dict:
     return {"T_base_obj": result.T_base_obj.tolist(), "confidence": result.confidence}
 
 
-def noise_case(realistic: bool = False) -> dict:
+def noise_case(realistic: bool = False, holes: bool = False) -> dict:
     """The default depth noise on a slanted plane with a box in front; ``realistic`` adds the
     realistic preset's distortion (a fixed unit-RMS pattern here) and flying pixels, and random
-    dropout, so that every step of apply_depth_noise runs."""
+    dropout, so that every step of apply_depth_noise runs; ``holes`` cuts pixels without depth
+    into the image and adds random dropout alone (the edges beside a hole, the draws in order)."""
     intr = Intrinsics(width=160, height=120, fx=142.575, fy=142.575, cx=79.5, cy=59.5)
     u, v = np.meshgrid(np.arange(160), np.arange(120))
     depth = (0.6 + 0.002 * u + 0.001 * v).astype(np.float32)  # a slanted plane, 0.6-1.0 m
@@ -88,6 +89,10 @@ def noise_case(realistic: bool = False) -> dict:
         spec = DepthNoiseSpec(distortion_m=0.002, flying_pixels=0.3, random_dropout=0.02)
         pattern = np.sin(u / 23.0) * np.cos(v / 17.0) + 0.3
         distortion = (pattern / np.sqrt(np.mean(pattern**2))).astype(np.float32)
+    if holes:
+        depth[10:30, 20:50] = 0.0
+        depth[90:, 130:] = 0.0
+        spec = DepthNoiseSpec(random_dropout=0.05)
     out = apply_depth_noise(
         depth, intr=intr, camera=CameraSpec(), spec=spec, rng=np.random.default_rng(3), distortion=distortion
     )
@@ -130,6 +135,7 @@ CASES = {
     **{f"fusion-3-views/{s}": (few_views_case, (s,)) for s in sorted(STRATEGIES)},
     "noise/depth": (noise_case, ()),
     "noise/depth-realistic": (noise_case, (True,)),
+    "noise/depth-holes": (noise_case, (False, True)),
     "noise/rgb": (rgb_noise_case, ()),
     "metrics/tee": (metrics_case, ()),
 }

@@ -180,3 +180,22 @@ def test_mspd_recall_scales_the_error_to_a_640_pixel_wide_image():
     assert ar_mspd([12.49], 320) == pytest.approx(0.6)
     assert ar_mspd([12.51], 320) == pytest.approx(0.5)
     assert ar_mspd([None, 1.0], 640) == pytest.approx(0.5)  # no estimate counts as wrong
+
+
+def test_success_is_mssd_below_a_tenth_of_the_diameter_on_both_sides_of_the_limit():
+    points = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.03, 0.0], [0.0, 0.0, 0.02]])
+    diameter = 0.12
+    for fraction, expected in ((0.09995, True), (0.10005, False)):
+        # a pure translation moves every point by the same distance: the MSSD is that distance
+        T_est = np.eye(4)
+        T_est[:3, 3] = [fraction * diameter, 0.0, 0.0]
+        e = _pose_errors(T_est, np.eye(4), points_obj=points, symmetries=[np.eye(4)], diameter_m=diameter)
+        assert np.isclose(e.mssd_mm, fraction * diameter * 1000) and e.success is expected
+        # without a camera (or without its pose) there is no MSPD, and the entry leaves it out
+        assert e.mspd_px is None
+        d = e.to_dict()
+        assert d["success"] is expected and "mspd_px" not in d
+        assert all(type(v) is float for k, v in d.items() if k != "success")
+    alone = _pose_errors(T_est, np.eye(4), points_obj=points, symmetries=[np.eye(4)], diameter_m=diameter,
+                        T_cam_base=np.eye(4))  # fmt: skip
+    assert alone.mspd_px is None

@@ -268,3 +268,27 @@ def test_rgb_noise_below_one_level_still_applies_and_stays_uint8():
         np.full((60, 80, 3), 254, np.uint8), spec=RgbNoiseSpec(sigma=5.0), rng=np.random.default_rng(4)
     )
     assert bright.dtype == np.uint8 and bright.max() == 255  # saturates, does not wrap
+
+
+@pytest.mark.parametrize("source", ["axial", "edge_dropout", "grazing_dropout"])
+def test_each_noise_source_alone_keeps_pixels_without_depth_at_zero(source):
+    # without the disparity quantization (which maps every non-positive depth to 0) and with the
+    # working range open down to 0, only the source itself can leave a hole unempty (lateral
+    # jitter does so by design: it samples the surface beside the hole)
+    depth = np.full((INTR.height, INTR.width), 1.0, np.float32)
+    depth[:, :30] = 0.0
+    spec = dataclasses.replace(OFF, **{source: True})
+    out = apply_depth_noise(
+        depth, intr=INTR, camera=CameraSpec(min_range_m=0.0), spec=spec, rng=np.random.default_rng(8)
+    )
+    assert np.all(out[:, :30] == 0.0) and np.all(out[:, 31:] > 0.9), source
+
+
+def test_quantization_keeps_depths_whose_disparity_is_below_one_pixel():
+    # a 5 mm baseline: f b = 0.71 px m, so at 1 m the disparity is 0.71 px, quantized to 0.75
+    depth = np.full((INTR.height, INTR.width), 1.0, np.float32)
+    spec = dataclasses.replace(OFF, quantization=True, baseline_m=0.005)
+    out = apply_depth_noise(depth, intr=INTR, camera=CameraSpec(), spec=spec, rng=np.random.default_rng(0))
+    fb = np.float32(INTR.fx * 0.005)
+    expected = fb / (np.rint(fb / np.float32(1.0) / np.float32(0.125)) * np.float32(0.125))
+    assert fb < 1.0 and np.allclose(out, expected, rtol=1e-6) and abs(float(expected) - 1.0) > 0.01
