@@ -69,7 +69,9 @@ TESTS = {
         f"{GOLDEN}[estimator/ppf/pvc_elbow]",
     ],
     "scanbot.fusion": ["tests/fusion", "tests/test_properties.py", "tests/test_golden.py"],
-    "scanbot.evaluation": ["tests/evaluation", "tests/test_properties.py", f"{GOLDEN}[metrics/tee]"],
+    "scanbot.evaluation": [
+        "tests/evaluation", "tests/test_properties.py", f"{GOLDEN}[metrics/tee]", f"{GOLDEN}[surface/aligned-tee]"
+    ],
     "scanbot.sim.noise": [
         "tests/sim/test_noise.py",
         f"{GOLDEN}[noise/depth]",

@@ -116,6 +116,16 @@ def rgb_noise_case() -> dict:
     }
 
 
+def aligned_surface_case() -> dict:
+    """The reconstruction report's shape error: the noisy partial tee fitted to its mesh."""
+    from scanbot.evaluation.surface import aligned_surface_distance_m
+    from scanbot.models import load_mesh
+
+    points = noisy_partial_cloud("pvc_tee").points_base
+    d = aligned_surface_distance_m(load_mesh(get_model("pvc_tee")), T_TRUE, points)
+    return {"mean_m": float(d.mean()), "max_m": float(d.max()), "samples_m": d[::97].tolist()}
+
+
 def metrics_case() -> dict:
     info = get_model("pvc_tee")
     T_est = T_TRUE @ make_T(rpy_to_R(np.radians([3.0, -2.0, 7.0])), np.array([0.004, -0.002, 0.001]))
@@ -138,6 +148,7 @@ CASES = {
     "noise/depth-holes": (noise_case, (False, True)),
     "noise/rgb": (rgb_noise_case, ()),
     "metrics/tee": (metrics_case, ()),
+    "surface/aligned-tee": (aligned_surface_case, ()),
 }
 
 

@@ -178,3 +178,34 @@ def test_ray_cast_hits_the_plate_and_misses_beside_it():
     origins = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [0.7, 0.0, 1.0], [0.0, 0.0, 1.0]])
     dirs = np.array([[0.0, 0.0, -1.0], [0.4, 0.0, -1.0], [0.0, 0.0, -1.0], [0.0, 0.0, 1.0]])
     np.testing.assert_array_equal(ray_cast_hits(mesh, origins, dirs), [True, True, False, False])
+
+
+def test_a_grazing_camera_sees_the_plate_only_where_it_looks_more_than_three_degrees_above_it():
+    # a plate alone, the camera 85 degrees off its normal, 4.4 cm above it: toward the far edge
+    # the angle to the surface normal passes 87.1 degrees (cos 0.05), beyond which a sample no
+    # longer counts as facing the camera
+    plate = trimesh.creation.box(extents=(1.0, 1.0, 2 * PLATE_TOP_M))
+    tilt = np.radians(85.0)
+    eye = np.array([0.0, -np.sin(tilt), np.cos(tilt)]) * CAMERA_Z_M + [0.0, 0.0, PLATE_TOP_M]
+    from scanbot.geometry.se3 import look_at
+
+    T_obj_cam = look_at(eye, np.array([0.0, 0.0, PLATE_TOP_M]), up=(0.0, 1.0, 0.0))
+    visible = visible_surface_samples(plate, T_BASE_OBJ, [T_BASE_OBJ @ T_obj_cam], INTR)
+    points = samples(plate)
+    seen = seen_mask(points, visible)
+    to_cam = eye - points
+    cos = to_cam[:, 2] / np.linalg.norm(to_cam, axis=1)  # the top's normal is +z
+    top = np.abs(points[:, 2] - PLATE_TOP_M) < 1e-9
+    p_cam = transform_points(inv_T(T_obj_cam), points)
+    expected = top & (cos > 0.05) & (p_cam[:, 2] > 0) & in_image(p_cam)
+    assert expected.sum() > 200 and (top & (p_cam[:, 2] > 0) & in_image(p_cam) & (cos <= 0.05)).sum() > 50
+    assert np.array_equal(seen, expected)
+
+
+def test_the_visible_range_defaults_to_the_cameras():
+    import inspect
+
+    from scanbot.config import CameraSpec
+
+    default = inspect.signature(visible_surface_samples).parameters["max_range_m"].default
+    assert default == CameraSpec().max_range_m
