@@ -70,7 +70,10 @@ TESTS = {
     ],
     "scanbot.fusion": ["tests/fusion", "tests/test_properties.py", "tests/test_golden.py"],
     "scanbot.evaluation": [
-        "tests/evaluation", "tests/test_properties.py", f"{GOLDEN}[metrics/tee]", f"{GOLDEN}[surface/aligned-tee]"
+        "tests/evaluation",
+        "tests/test_properties.py",
+        f"{GOLDEN}[metrics/tee]",
+        f"{GOLDEN}[surface/aligned-tee]",
     ],
     "scanbot.sim.noise": [
         "tests/sim/test_noise.py",
