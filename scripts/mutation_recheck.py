@@ -87,6 +87,14 @@ TESTS = {
 ORDER = ["scanbot.config", "scanbot.geometry", "scanbot.evaluation", "scanbot.sim", "scanbot.fusion"]
 
 
+def order_key(mutant: str) -> tuple:
+    """Packages in ORDER first; within a package every fourth mutant of each function first, then
+    the next fourth: an interrupted pass has judged an even sample of every module."""
+    rank = next((i for i, p in enumerate(ORDER) if mutant.startswith(p + ".")), len(ORDER))
+    number = int(mutant.rsplit("__mutmut_", 1)[1]) if "__mutmut_" in mutant else 0
+    return rank, number % 4, mutant
+
+
 def tree_digest(root: Path) -> str:
     """Hash of the .py and data files under root (not caches)."""
     h = hashlib.sha256()
@@ -169,7 +177,7 @@ def main() -> int:
 
     accepted, _ = equivalents(hashes)  # judged equivalent: no test can kill them
     todo = [n for n in todo if n not in done and n not in accepted]
-    todo.sort(key=lambda n: next((i for i, p in enumerate(ORDER) if n.startswith(p + ".")), len(ORDER)))
+    todo.sort(key=order_key)
     if tree_digest(REPO / "tests") != tree_digest(REPO / "mutants" / "tests"):  # judge with today's tests
         shutil.rmtree(REPO / "mutants" / "tests", ignore_errors=True)
         shutil.copytree(REPO / "tests", REPO / "mutants" / "tests")

@@ -196,3 +196,18 @@ def test_pose_recovery_holds_off_the_optical_axis_and_for_a_model_off_its_origin
     # which is what a template at its own pose, only 3 cm farther, gives (5 mm)
     centre_err_m = np.linalg.norm((T_est - T_true)[:3] @ np.append(info.centre_m, 1.0))
     assert centre_err_m < 4 * 0.48 / INTR.fx, centre_err_m
+
+
+def test_the_ray_rotation_turns_the_optical_axis_onto_the_ray_and_nothing_more():
+    from scanbot.estimators.line2d import _ray_rotation
+
+    assert np.array_equal(_ray_rotation(np.array([0.0, 0.0, 2.0])), np.eye(3))  # on the axis
+    for ray in ([0.3, -0.2, 1.0], [-0.05, 0.4, 0.9], [1e-7, 0.0, 1.0]):
+        ray = np.asarray(ray)
+        R = _ray_rotation(ray)
+        np.testing.assert_allclose(R @ [0.0, 0.0, 1.0], ray / np.linalg.norm(ray), atol=1e-12)
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+        assert np.isclose(np.linalg.det(R), 1.0)
+        # the smallest such rotation: about an axis perpendicular to both, by the angle between
+        axis = np.cross([0.0, 0.0, 1.0], ray)
+        np.testing.assert_allclose(R @ axis, axis, atol=1e-12)
