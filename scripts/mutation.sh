@@ -18,8 +18,10 @@ if [ "${FRESH:-0}" = 1 ]; then rm -rf mutants; fi
 # pass 1: mutmut, each mutant's covering tests in a child forked from a server (see pyproject.toml)
 nice -n 19 "$VENV/bin/mutmut" run --max-children "${JOBS:-2}" "$@" || true
 "$VENV/bin/mutmut" results --all true > mutants/results.txt
-# pass 2: every survivor again in a fresh interpreter with today's tests (code that runs at import
-# is never mutated in mutmut's forked children); resumes, so an interrupted pass goes on
+# pass 2: every mutant pass 1 did not kill (or never reached) again, in a fresh interpreter with
+# today's tests: code that runs at import is never mutated in mutmut's forked children, and pass 1
+# lets some mutants through that their tests fail on (docs/testing.md); resumes, so an interrupted
+# pass goes on, and an interrupted pass 1 leaves the rest to it
 $PY scripts/mutation_recheck.py mutants/results.txt --out mutants/recheck.txt --jobs "${JOBS:-2}" \
     --modules "${RECHECK:-scanbot.*}"
 $PY scripts/mutation_report.py mutants/results.txt --recheck mutants/recheck.txt

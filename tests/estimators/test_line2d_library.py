@@ -111,10 +111,11 @@ def test_building_shows_a_progress_bar_and_times_itself_and_the_cache_keeps_the_
     assert capsys.readouterr().err == ""  # nothing to build, no bar
 
 
-def test_a_cache_whose_masks_do_not_add_up_is_rebuilt(cache):
+def test_a_cache_whose_masks_do_not_add_up_is_rebuilt(cache, capsys):
     info = get_model("pvc_elbow")
     spec = Line2DSpec(subdivisions=0, min_elevation_deg=20.0, inplane_step_deg=180.0)
     built = load_or_build_library(info, INTR, spec, (0.45,), progress=False)
+    assert capsys.readouterr().err == ""  # no bar when told so
     meta = next((cache / "line2d").iterdir()) / "meta.npz"
     with np.load(meta) as z:
         fields = {k: z[k] for k in z.files}

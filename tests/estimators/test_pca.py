@@ -63,6 +63,17 @@ def test_table1_row(axes, determined, expected, flips):
     assert np.isclose(np.linalg.det(R), 1.0)
 
 
+def test_pca_frame_of_a_cloud_symmetric_along_its_third_axis_leaves_that_sign_to_table1():
+    rng = np.random.default_rng(1)
+    pts = rng.normal(size=(2000, 3)) * [0.05, 0.02, 0.01]
+    pts = np.vstack([pts, [[0.4, 0.15, 0.0]]])  # fixes the first two signs only
+    pts = np.vstack([pts, pts * [1.0, 1.0, -1.0]])  # mirrored in z: projMax = -projMin there
+    T, signs, _ = pca_frame(pts, 0.01)
+    assert not isinstance(signs[0], int) and not isinstance(signs[1], int) and signs[2] == U
+    assert np.isclose(np.linalg.det(T[:3, :3]), 1.0)
+    np.testing.assert_allclose(T[:3, 2], np.cross(T[:3, 0], T[:3, 1]), atol=1e-12)  # Table 1, row 4
+
+
 def test_pca_frame_of_an_asymmetric_cloud_is_well_defined():
     rng = np.random.default_rng(0)
     pts = rng.normal(size=(2000, 3)) * [0.05, 0.02, 0.01]
