@@ -66,3 +66,5 @@ def test_without_icp_the_candidates_are_their_own_coarse_poses():
     _, obs = observed("pvc_tee")
     est = make_estimator("ppf", "pvc_tee", icp=NO_ICP).estimate_cloud(obs)
     assert est.coarse == [] and est.coarse_candidates == est.candidates
+    # the votes' details come without ICP too (the ICP figures do not)
+    assert est.details["clusters"] >= 1 and "icp_fitness" not in est.details

@@ -182,3 +182,21 @@ def test_distinct_poses_are_counted_modulo_the_declared_symmetries():
     poses = [T_TRUE, T_TRUE @ S, near, far, shifted]
     # the symmetric version and the one within DISTINCT_DEG join the truth
     assert distinct_poses(poses, model) == [0, 3, 4]
+
+
+def test_ppf_ranks_with_the_clouds_free_space_and_reports_the_winners_share():
+    # a stand-in for the depth images that counts its questions and finds 2.5 % seen through
+    # (PCA asks the depth images more, what they saw of the model: tests/perception)
+    info, obs = seen_from_above("pvc_tee")
+    asked = []
+
+    class Counting:
+        def violation(self, T_base_obj, points_obj, normals_obj):
+            asked.append(T_base_obj)
+            return 0.025
+
+    obs.free_space = Counting()
+    est = make_estimator("ppf", "pvc_tee").estimate_cloud(obs)
+    assert est.details["free_space_violation"] == 0.025
+    # every refined candidate was asked while ranking, and the winner once more for the report
+    assert len(asked) >= 2 and any(np.array_equal(T, est.best) for T in asked)
