@@ -88,3 +88,12 @@ def test_with_fewer_than_six_correspondences_the_pose_is_left_as_it_was(tee):
     pick = np.linspace(0, len(obs.points_base) - 1, 6).astype(int)
     T6, fitness6, _ = _refine(obs.points_base[pick], obs.normals_base[pick], model, iterations=1)
     assert not np.allclose(T6, T_START, atol=1e-9) and fitness6 == 1.0
+
+
+def test_near_symmetries_are_kept_per_model_and_threshold():
+    from scanbot.estimators.refine import model_near_symmetries
+
+    carton = make_estimator("ppf", "carton").model  # 70 x 66 x 62 mm: ratios 0.89 and 0.88
+    tied = model_near_symmetries(carton, 0.75)
+    assert len(tied) > 0 and model_near_symmetries(carton, 0.99) == []
+    assert model_near_symmetries(carton, 0.75) is tied  # computed once per model and threshold
