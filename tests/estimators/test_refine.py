@@ -97,3 +97,14 @@ def test_near_symmetries_are_kept_per_model_and_threshold():
     tied = model_near_symmetries(carton, 0.75)
     assert len(tied) > 0 and model_near_symmetries(carton, 0.99) == []
     assert model_near_symmetries(carton, 0.75) is tied  # computed once per model and threshold
+
+
+def test_without_trimming_the_robust_weights_alone_reject_the_flying_pixels(tee):
+    info, obs, model = tee
+    rng = np.random.default_rng(4)
+    points, normals = obs.points_base.copy(), obs.normals_base.copy()
+    lifted = rng.random(len(points)) < 0.12
+    points[lifted] += normals[lifted] * rng.uniform(0.001, 0.003, (lifted.sum(), 1))
+    T, _, _ = _refine(points, normals, model, inlier_ratio=1.0)  # every correspondence kept
+    err = errors(T, T_TRUE, info)
+    assert err.trans_err_mm < 0.1 and err.rot_err_deg < 0.05, err
