@@ -244,13 +244,23 @@ def _refusal(settings: dict, key: str, value) -> str:
     return str(info.value)
 
 
+def _case_ids() -> set[str]:
+    return {f"{k}={v}" for k, v in CASES} | {_case_id(*c) for c in RELATED}
+
+
 @pytest.fixture(scope="module")
 def messages():
-    stored = json.loads(MESSAGES.read_text()) if MESSAGES.exists() and not UPDATE else {}
+    stored = json.loads(MESSAGES.read_text()) if MESSAGES.exists() else {}
     seen: dict[str, str] = {}
     yield stored, seen
-    if UPDATE:
-        MESSAGES.write_text(json.dumps(dict(sorted(seen.items())), indent=1) + "\n")
+    if UPDATE:  # the cases run now rewritten, the others kept, the ones gone dropped
+        kept = {k: v for k, v in {**stored, **seen}.items() if k in _case_ids()}
+        MESSAGES.write_text(json.dumps(dict(sorted(kept.items())), indent=1) + "\n")
+
+
+def test_every_stored_message_belongs_to_a_case():
+    stored = json.loads(MESSAGES.read_text())
+    assert set(stored) == _case_ids(), "rewrite the messages: SCANBOT_UPDATE_GOLDEN=1"
 
 
 def _check_message(messages, case: str, key: str, message: str) -> None:
