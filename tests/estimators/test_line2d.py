@@ -61,10 +61,14 @@ def test_pose_recovery_from_a_rendered_view(name):
     )
     rgb, depth = render(info, T_obj_cam)
     matches = match_frame(lib, rgb, depth, INTR, SPEC)
-    assert matches
+    assert 0 < len(matches) <= SPEC.matches_per_frame
     err = errors(matches[0].T_cam_obj, inv_T(T_obj_cam), info)
     assert err.rot_err_deg < 5.0
     assert err.trans_err_mm < 5.0
+    # the frame's best matches only, best first: at most matches_per_frame of them
+    three = match_frame(lib, rgb, depth, INTR, dataclasses.replace(SPEC, matches_per_frame=3))
+    two = match_frame(lib, rgb, depth, INTR, dataclasses.replace(SPEC, matches_per_frame=2))
+    assert len(three) == 3 and [m.template for m in two] == [m.template for m in three[:2]]
 
 
 def test_template_cache_round_trip_and_rebuild(cache):
@@ -159,6 +163,7 @@ def test_line2d_refuses_point_clouds_and_every_estimator_checks_them_first():
     assert e.time_s >= 0
     few = est.estimate_cloud(ObjectCloud(model.points[:49], model.normals[:49]))
     assert few.no_estimate_reason == "49 object points, line2d needs at least 50"
+    assert few.candidates == [] and few.time_s >= 0
     bad = model.points.copy()
     bad[3, 1] = np.nan
     assert est.estimate_cloud(ObjectCloud(bad, model.normals)).no_estimate_reason == (

@@ -117,3 +117,10 @@ def test_estimator_names():
     assert parse_estimator_list("pca, ppf") == ["pca", "ppf"]
     with pytest.raises(ScanbotError, match="choose from line2d, pca, ppf"):
         parse_estimator_list("pca,sift")
+    from scanbot.estimators import get_estimator_class
+    from scanbot.estimators.base import ESTIMATORS
+
+    with pytest.raises(ScanbotError) as info:
+        get_estimator_class("sift")
+    known = ", ".join(sorted(ESTIMATORS))  # plugins registered by other tests included
+    assert str(info.value).startswith(f"unknown estimator 'sift': known estimators are {known}")
