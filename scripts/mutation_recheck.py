@@ -171,14 +171,15 @@ def main() -> int:
         ):
             todo.append(name)
     hashes = function_hashes()
-    tests = tree_digest(REPO / "tests")[:12]
+    tests_digest = tree_digest(REPO / "tests")
+    tests = tests_digest[:12]
     done = current_results(args.out, hashes, tests) if args.out.exists() else {}  # resume
     from mutation_report import equivalents  # (it imports this module)
 
     accepted, _ = equivalents(hashes)  # judged equivalent: no test can kill them
     todo = [n for n in todo if n not in done and n not in accepted]
     todo.sort(key=order_key)
-    if tree_digest(REPO / "tests") != tree_digest(REPO / "mutants" / "tests"):  # judge with today's tests
+    if tests_digest != tree_digest(REPO / "mutants" / "tests"):  # judge with today's tests
         shutil.rmtree(REPO / "mutants" / "tests", ignore_errors=True)
         shutil.copytree(REPO / "tests", REPO / "mutants" / "tests")
     print(f"{len(todo)} mutants to recheck ({len(done)} done before)", flush=True)

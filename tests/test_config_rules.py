@@ -235,12 +235,17 @@ ACCEPTED: list[tuple[dict, str, object]] = [
 ]
 
 
-def _refusal(settings: dict, key: str, value) -> str:
+def _with(settings: dict) -> Scenario:
+    """The default scenario with ``settings`` applied one after another."""
     scenario = Scenario()
     for k, v in settings.items():
         scenario = with_setting(scenario, k, v)
+    return scenario
+
+
+def _refusal(settings: dict, key: str, value) -> str:
     with pytest.raises(ConfigError) as info:
-        with_setting(scenario, key, value, source=SOURCE)
+        with_setting(_with(settings), key, value, source=SOURCE)
     return str(info.value)
 
 
@@ -299,9 +304,7 @@ def test_a_value_breaking_a_check_between_keys_is_refused_naming_its_key(message
 
 @pytest.mark.parametrize(("settings", "key", "value"), ACCEPTED, ids=[_case_id(*c) for c in ACCEPTED])
 def test_a_value_at_the_limit_of_a_check_between_keys_is_accepted(settings, key, value):
-    scenario = Scenario()
-    for k, v in {**settings, key: value}.items():
-        scenario = with_setting(scenario, k, v)
+    scenario = _with({**settings, key: value})
     section, _, leaf = key.rpartition(".")
     node = scenario
     for part in section.split("."):

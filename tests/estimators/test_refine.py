@@ -47,14 +47,20 @@ def _gross_outliers(points, count, min_gap_m, rng):
     return out[:count]
 
 
+def _lifted(obs, share, rng):
+    """The cloud with ``share`` of its points lifted 1-3 mm off the surface along their normals
+    (flying pixels: within every pass's reach, so matched)."""
+    points = obs.points_base.copy()
+    lifted = rng.random(len(points)) < share
+    points[lifted] += obs.normals_base[lifted] * rng.uniform(0.001, 0.003, (lifted.sum(), 1))
+    return points, obs.normals_base
+
+
 def test_a_known_pose_is_recovered_through_twelve_percent_gross_outliers(tee):
     info, obs, model = tee
     rng = np.random.default_rng(3)
-    # 6 % of the points lifted 1-3 mm off the surface (flying pixels: within every pass's reach,
-    # so matched), and 6 % more scattered in the box beyond any reach
-    points, normals = obs.points_base.copy(), obs.normals_base.copy()
-    lifted = rng.random(len(points)) < 0.06
-    points[lifted] += normals[lifted] * rng.uniform(0.001, 0.003, (lifted.sum(), 1))
+    # 6 % of the points lifted off the surface, and 6 % more scattered in the box beyond any reach
+    points, normals = _lifted(obs, 0.06, rng)
     n_far = int(0.06 * len(points) / 0.94)
     gap = ICP.coarse_fractions[0] * info.diameter_m  # beyond the widest reach: never matched
     far = _gross_outliers(obs.points_base, n_far, gap, rng)
@@ -101,10 +107,7 @@ def test_near_symmetries_are_kept_per_model_and_threshold():
 
 def test_without_trimming_the_robust_weights_alone_reject_the_flying_pixels(tee):
     info, obs, model = tee
-    rng = np.random.default_rng(4)
-    points, normals = obs.points_base.copy(), obs.normals_base.copy()
-    lifted = rng.random(len(points)) < 0.12
-    points[lifted] += normals[lifted] * rng.uniform(0.001, 0.003, (lifted.sum(), 1))
+    points, normals = _lifted(obs, 0.12, np.random.default_rng(4))
     T, _, _ = _refine(points, normals, model, inlier_ratio=1.0)  # every correspondence kept
     err = errors(T, T_TRUE, info)
     assert err.trans_err_mm < 0.1 and err.rot_err_deg < 0.05, err
