@@ -10,7 +10,7 @@ in ``mutants/`` with ``MUTANT_UNDER_TEST`` set before anything is imported, on w
 the mutant's module (the current tests/, copied into mutants/ first), for every mutant pass 1
 did not kill, including those it never reached; it records killed/survived with the hash of the
 mutated function's source (mutmut's, from its .meta files): a result counts on resuming only
-while the function is unchanged, and a survivor only while the tests are too.
+while the function is unchanged, and a survivor only while the tests are too (``--unjudged-only`` keeps older survivors, to finish a pass).
 
     python scripts/mutation_recheck.py mutants/results.txt --out mutants/recheck.txt
     python scripts/mutation_recheck.py mutants/results.txt --out mutants/recheck.txt --modules 'scanbot.config.*'
@@ -160,6 +160,11 @@ def main() -> int:
     ap.add_argument("--modules", default="scanbot.*", help="mutant name globs to recheck, comma-separated")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--timeout-s", type=float, default=600.0)
+    ap.add_argument(
+        "--unjudged-only",
+        action="store_true",
+        help="leave survivors judged by older tests as they are; judge only mutants with no result yet",
+    )
     args = ap.parse_args()
     todo = []
     for line in args.results.read_text().splitlines():
@@ -173,7 +178,8 @@ def main() -> int:
     hashes = function_hashes()
     tests_digest = tree_digest(REPO / "tests")
     tests = tests_digest[:12]
-    done = current_results(args.out, hashes, tests) if args.out.exists() else {}  # resume
+    judged_by = None if args.unjudged_only else tests
+    done = current_results(args.out, hashes, judged_by) if args.out.exists() else {}  # resume
     from mutation_report import equivalents  # (it imports this module)
 
     accepted, _ = equivalents(hashes)  # judged equivalent: no test can kill them

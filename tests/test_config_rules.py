@@ -121,6 +121,7 @@ INVALID: dict[str, list] = {
     "reconstruction.mask_erosion_px": [-1],
     "reconstruction.icp_inlier_ratio": [0.0, 1.5],
     "reconstruction.icp_min_improvement": [-0.1, 1.0],
+    "reconstruction.icp_degenerate_ratio": [-0.01, 1.0],
     "reconstruction.icp_max_rmse_m": [0.0, -0.005],
     "reconstruction.anchor": ["median_of_means"],
     "reconstruction.icp_max_iterations": [0],

@@ -46,6 +46,9 @@ class ReconstructionSpec:
     # a keyframe still this far from the model after ICP is not the object (its segmentation took
     # the table, say): it is left out of the reconstruction
     icp_max_rmse_m: float = param(0.005, positive)
+    # motions a keyframe's ICP constrains less than this share of its best-constrained one keep the
+    # encoders' pose (a box's slide along an unseen axis; scanbot.perception.icp.constrained_step)
+    icp_degenerate_ratio: float = param(0.01, within(0, 1, open_hi=True))
     anchor: str = param("mean", one_of("mean", "first"))  # where the ICP-consistent result sits
     icp_max_iterations: int = param(30, at_least(1))
     voxel_m: float = param(0.0015, positive)

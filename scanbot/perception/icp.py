@@ -22,6 +22,7 @@ class IcpResult:
     initial_rmse_m: float  # the same at the initial pose
     iterations: int
     converged: bool
+    weak_motions: int = 0  # motions the last step left at the given pose (``degenerate_ratio``)
 
 
 def trimmed_icp(
@@ -35,8 +36,11 @@ def trimmed_icp(
     tol_m: float = 1e-6,
     tol_rad: float = 1e-6,
     target_tree: cKDTree | None = None,
+    degenerate_ratio: float = 0.0,
 ) -> IcpResult:
-    """Align ``source`` (N, 3) to ``target`` (M, 3) with normals (M, 3); metres."""
+    """Align ``source`` (N, 3) to ``target`` (M, 3) with normals (M, 3); metres. Each step leaves
+    out the motions the correspondences barely constrain (``degenerate_ratio``: see
+    ``constrained_step``); 0 keeps every direction."""
     if len(source) < 6 or len(target) < 6:
         raise ValueError("trimmed ICP needs at least 6 source and 6 target points")
     tree = target_tree or cKDTree(target)
@@ -44,6 +48,7 @@ def trimmed_icp(
     src = source @ T[:3, :3].T + T[:3, 3]
     keep = max(6, int(round(inlier_ratio * len(source))))
     rmse = initial = np.inf
+    weak = 0
     for iteration in range(1, max_iterations + 1):
         dist, idx = tree.query(src)
         best = np.argpartition(dist, keep - 1)[:keep] if keep < len(dist) else np.arange(len(dist))
@@ -54,9 +59,45 @@ def trimmed_icp(
         A = np.hstack([np.cross(p, n), n])
         b = -((p - q) * n).sum(axis=1)
         x = np.linalg.solve(A.T @ A + 1e-12 * np.eye(6), A.T @ b)
+        if degenerate_ratio > 0:
+            x, weak = constrained_step(x, p, n, degenerate_ratio)
         step = make_T(so3_exp(x[:3]), x[3:])
         src = src @ step[:3, :3].T + step[:3, 3]
         T = step @ T
         if np.linalg.norm(step[:3, 3]) < tol_m and rotation_angle(step[:3, :3]) < tol_rad:
-            return IcpResult(T, rmse, initial, iteration, True)
-    return IcpResult(T, rmse, initial, max_iterations, False)
+            return IcpResult(T, rmse, initial, iteration, True, weak)
+    return IcpResult(T, rmse, initial, max_iterations, False, weak)
+
+
+def motion_constraints(p: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The point-to-plane normal matrix of points ``p`` with normals ``n`` (N, 3), analysed about
+    their centroid c with rotations scaled by their RMS lever arm L, so that its eigenvalues
+    compare translations and rotations alike and do not depend on where the base frame is:
+    (eigenvalues ascending, eigenvectors as columns over twists (L w, v + w x c), c, L)."""
+    c = p.mean(axis=0)
+    lever = float(np.sqrt(np.mean(((p - c) ** 2).sum(axis=1)))) or 1.0
+    A_c = np.hstack([np.cross(p - c, n) / lever, n])
+    eigval, eigvec = np.linalg.eigh(A_c.T @ A_c)
+    return eigval, eigvec, c, lever
+
+
+def constrained_step(x: np.ndarray, p: np.ndarray, n: np.ndarray, ratio: float) -> tuple[np.ndarray, int]:
+    """The point-to-plane step x = (rotation vector, translation) about the origin, with its
+    components along the weakly constrained motions removed (Zhang, Kaess and Singh, "On
+    degeneracy of optimization-based state estimation problems", ICRA 2016: solution remapping).
+
+    A motion whose eigenvalue (``motion_constraints``) is below ``ratio`` times the largest moves
+    the points almost only within their own surfaces (a box seen on two faces slides along the
+    third axis; a profile along its length): the data cannot tell where the frame is along it,
+    and a full step there only fits noise, by millimetres. The pose the frame came with (the
+    encoders') is kept along those motions. Returns the step and how many motions it left out
+    (x itself, 0, when none is that weak)."""
+    eigval, eigvec, c, lever = motion_constraints(p, n)
+    weak = eigval < ratio * eigval[-1]
+    if not weak.any():
+        return x, 0
+    x_c = np.concatenate([lever * x[:3], x[3:] + np.cross(x[:3], c)])  # the same step about c
+    strong = eigvec[:, ~weak]
+    x_c = strong @ (strong.T @ x_c)
+    w = x_c[:3] / lever
+    return np.concatenate([w, x_c[3:] - np.cross(w, c)]), int(weak.sum())

@@ -41,6 +41,7 @@ class FrameStep:
     icp_rmse_m: float | None
     icp_iterations: int
     icp_accepted: bool
+    icp_weak_motions: int  # motions ICP could not see, kept at the encoders' pose
     mask: np.ndarray
     time_s: float
     raw_points_base: np.ndarray = field(repr=False, default=None)
@@ -146,7 +147,7 @@ def reconstruct(
             continue
         mask, T_base_cam, raw, cloud = view
         correction = np.eye(4)
-        rmse, iterations = None, 0
+        rmse, iterations, weak = None, 0, 0
         if model is not None and spec.refine and len(cloud.points) >= 6:
             result = trimmed_icp(
                 np.asarray(cloud.points),
@@ -154,8 +155,9 @@ def reconstruct(
                 np.asarray(model.normals),
                 inlier_ratio=spec.icp_inlier_ratio,
                 max_iterations=spec.icp_max_iterations,
+                degenerate_ratio=spec.icp_degenerate_ratio,
             )
-            rmse, iterations = result.rmse_m, result.iterations
+            rmse, iterations, weak = result.rmse_m, result.iterations, result.weak_motions
             if result.rmse_m > spec.icp_max_rmse_m:
                 skipped.append(
                     f"frame {frame.index}: {result.rmse_m * 1000:.1f} mm from the model after ICP "
@@ -176,6 +178,7 @@ def reconstruct(
             icp_rmse_m=rmse,
             icp_iterations=iterations,
             icp_accepted=bool(not np.array_equal(correction, np.eye(4))),
+            icp_weak_motions=weak,
             mask=mask,
             time_s=time.perf_counter() - t0,
             raw_points_base=raw,

@@ -135,6 +135,7 @@ def reconstruction_report(
                 "icp_rmse_mm": None if step.icp_rmse_m is None else step.icp_rmse_m * 1000,
                 "icp_iterations": step.icp_iterations,
                 "icp_accepted": step.icp_accepted,
+                "icp_weak_motions": step.icp_weak_motions,
                 "camera_error_before_icp": {"translation_mm": e0[0], "rotation_deg": e0[1]},
                 "camera_error_after_icp": {"translation_mm": e1[0], "rotation_deg": e1[1]},
                 "time_s": step.time_s,

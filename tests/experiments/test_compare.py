@@ -16,9 +16,12 @@ from tests.test_cli import SMALL_RUN, write_scenario
 FAST = {**SMALL_RUN, "estimation": {"estimators": ["pca", "ppf"]}}
 
 
-@pytest.fixture(autouse=True)
-def cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("SCANBOT_CACHE_DIR", str(tmp_path / "cache"))
+@pytest.fixture(scope="module", autouse=True)
+def cache(tmp_path_factory):
+    # one cache for the module: its experiments share the PPF table instead of each training it
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("SCANBOT_CACHE_DIR", str(tmp_path_factory.mktemp("cache")))
+        yield
 
 
 @pytest.fixture(scope="module")
@@ -26,13 +29,20 @@ def scenario():
     return scenario_from_dict(FAST, source="fast")
 
 
+@pytest.fixture(scope="module")
+def pooled(tmp_path_factory, scenario):
+    """Two trials on a pool of two spawned processes: the experiment the resume and Ray tests share."""
+    out = tmp_path_factory.mktemp("exp") / "pool"
+    rows, table = run_compare([scenario], out, trials=2, workers=2, progress=False)
+    return out, rows, table
+
+
 def trial_files(out):
     return sorted((out / "trials").rglob("trial_*.json"))
 
 
-def test_tiny_experiment_end_to_end_and_resume(tmp_path, scenario):
-    out = tmp_path / "exp"
-    rows, table = run_compare([scenario], out, trials=2, workers=1, progress=False)
+def test_tiny_experiment_end_to_end_and_resume(pooled, scenario):
+    out, rows, table = pooled
     modes = (
         "single",
         "multi",
@@ -44,7 +54,7 @@ def test_tiny_experiment_end_to_end_and_resume(tmp_path, scenario):
     )
     assert {(r["estimator"], r["mode"]) for r in rows} == {(e, m) for e in ("pca", "ppf") for m in modes}
     assert all(r["trials"] == 2 for r in rows)
-    assert "| Position (eq. 1, m) |" in table and "PPF + mpape" in table and "PPF + mpape" in table
+    assert "| Position (eq. 1, m) |" in table and "PPF + mpape" in table and "PCA + ransac" in table
     assert (out / "summary.csv").read_text().startswith("variant,scenario,sweep_value,estimator,mode")
     assert (out / "hist_tiny_ppf.png").stat().st_size > 5000
     files = trial_files(out)
@@ -67,12 +77,10 @@ def test_tiny_experiment_end_to_end_and_resume(tmp_path, scenario):
         run_compare([scenario], out, trials=3, workers=1, progress=False)
 
 
-def test_process_pool_and_ray_give_the_same_numbers(tmp_path, scenario):
-    pool = tmp_path / "pool"
+def test_process_pool_and_ray_give_the_same_numbers(tmp_path, pooled, scenario):
     ray_dir = tmp_path / "ray"
-    run_compare([scenario], pool, trials=1, workers=2, progress=False)
     run_compare([scenario], ray_dir, trials=1, workers=2, executor="ray", progress=False)
-    a = json.loads(trial_files(pool)[0].read_text())
+    a = json.loads(trial_files(pooled[0])[0].read_text())
     b = json.loads(trial_files(ray_dir)[0].read_text())
     for name in ("pca", "ppf"):
         for mode in ("single", "multi"):
