@@ -19,8 +19,9 @@ $(VENV)/.installed: pyproject.toml scripts/install_system_deps.sh
 demo: setup
 	$(VENV)/bin/scanbot run $(SCENARIO) --out $(OUT) --rerun $(OUT).rrd
 
+# both cores: a test file per worker, so its module fixtures are built once
 test: setup
-	CI=1 $(PY) -m pytest -q
+	CI=1 $(PY) -m pytest -q -n 2 --dist loadfile
 
 lint: setup
 	$(VENV)/bin/ruff check .
