@@ -79,7 +79,9 @@ def _parser() -> argparse.ArgumentParser:
         "--estimators", default=None, help="comma-separated, e.g. pca,ppf (default: the scenario's)"
     )
     run.add_argument(
-        "--fusion", default=None, help="comma-separated: ransac,mpape,particle,hmm,mhmm (default: all)"
+        "--fusion",
+        default=None,
+        help="comma-separated: ransac,mpape,particle,hmm,mhmm, or none (default: all)",
     )
     run.add_argument("--rerun", **rerun)
     run.add_argument("--rerun-all-frames", **all_frames)
@@ -99,7 +101,9 @@ def _parser() -> argparse.ArgumentParser:
         "--sweep", default=None, metavar="KEY=V1,V2,...", help="e.g. encoders.latency_s=0,0.01,0.02"
     )
     cmp.add_argument("--estimators", default=None, help="comma-separated (default: the scenario's)")
-    cmp.add_argument("--fusion", default=None, help="comma-separated fusion strategies (default: all)")
+    cmp.add_argument(
+        "--fusion", default=None, help="comma-separated fusion strategies, or none (default: all)"
+    )
     cmp.add_argument(
         "--bop-results", type=Path, action="append", default=[], metavar="FILE.csv",
         help="an external method's BOP19 results on --bop-dataset (repeatable): rows of the summary",

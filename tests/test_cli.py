@@ -255,10 +255,11 @@ def test_run_end_to_end(tmp_path, capsys, monkeypatch):
     assert differences(results, again, ignore=frozenset({"handeye.source"})) == []
     assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
     # a new --out takes the calibration from the user cache
-    assert (
-        main(["run", str(scenario), "--out", str(tmp_path / "run2"), "--estimators", "pca", "--quiet"]) == 0
-    )
+    argv = ["run", str(scenario), "--out", str(tmp_path / "run2"), "--estimators", "pca", "--fusion", "none"]
+    assert main([*argv, "--quiet"]) == 0
     assert "calibration/handeye.json (from the user cache)" in capsys.readouterr().err
+    pca = json.loads((tmp_path / "run2" / "results.json").read_text())["estimators"]["pca"]
+    assert {"single", "multi"} <= set(pca) and not pca.get("fusion")  # --fusion none: no strategy ran
     # another scenario into the same --out replaces the stale scan and results
     code = main(["run", str(scenario), "--out", str(out), "--estimators", "pca", "--seed", "5", "--quiet"])
     assert code == 0 and "was made with other settings: scanned again" in capsys.readouterr().err

@@ -18,7 +18,7 @@ from typing import ClassVar
 import numpy as np
 
 from scanbot.config.fusion import register_spec
-from scanbot.errors import parse_name_list
+from scanbot.errors import ScanbotError, parse_name_list
 
 
 @dataclass
@@ -121,4 +121,11 @@ def register(cls: type[FusionStrategy]) -> type[FusionStrategy]:
 
 
 def parse_fusion_list(text: str) -> list[str]:
-    return parse_name_list(text, STRATEGIES, "fusion strategy(s)")
+    """``--fusion``: comma-separated strategy names, or ``none`` for no fusion at all (the
+    scenario's ``estimation.fusion: []``)."""
+    if text.strip().lower() == "none":
+        return []
+    try:
+        return parse_name_list(text, STRATEGIES, "fusion strategy(s)")
+    except ScanbotError as error:
+        raise ScanbotError(f"{error}, or none (no fusion)") from None

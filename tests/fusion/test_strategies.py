@@ -225,7 +225,11 @@ def test_degenerate_inputs():
     result = strategy("ransac").fuse(views, symmetries=EYE, diameter_m=0.1)
     assert result.T_base_obj is None and "the 3 agreeing estimates all score 0" in result.no_estimate_reason
     assert parse_fusion_list("ransac,hmm") == ["ransac", "hmm"]
+    assert parse_fusion_list("none") == parse_fusion_list(" None ") == []  # no fusion at all
     with pytest.raises(
-        Exception, match="unknown fusion strategy.s. kalman: choose from hmm, mhmm, mpape, particle, ransac"
+        Exception,
+        match=r"unknown fusion strategy\(s\) kalman: choose from hmm, mhmm, mpape, particle, ransac, or none \(no",
     ):
         parse_fusion_list("kalman")
+    with pytest.raises(Exception, match="unknown fusion strategy.s. none: "):  # a word alone, not a strategy
+        parse_fusion_list("ransac,none")
