@@ -166,9 +166,14 @@ def test_pca_refits_the_model_to_its_seen_part():
     paper = errors(
         make_estimator("pca", "pvc_valve", visible_iterations=0).estimate_cloud(obs).best, VALVE_T, info
     )
-    refit = errors(make_estimator("pca", "pvc_valve").estimate_cloud(obs).best, VALVE_T, info)
+    estimator = make_estimator("pca", "pvc_valve")
+    estimate = estimator.estimate_cloud(obs)
+    refit = errors(estimate.best, VALVE_T, info)
     assert paper.rot_err_deg > 20.0, paper
     assert refit.rot_err_deg < 1.0 and refit.trans_err_mm < 1.0, refit
+    # the winner's free-space share is reported, as the depth images give it
+    seen_through = obs.free_space.violation(estimate.best, estimator.model.points, estimator.model.normals)
+    assert estimate.details["free_space_violation"] == seen_through
 
 
 def test_fitting_to_the_seen_part_keeps_a_pose_whose_seen_part_is_the_cloud():

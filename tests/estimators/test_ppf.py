@@ -55,6 +55,12 @@ def test_alignment_rotations_send_normals_to_x():
     R = _align_to_x(n)
     assert np.allclose(np.einsum("kij,kj->ki", R, n), [1.0, 0.0, 0.0], atol=1e-9)
     assert np.allclose(np.linalg.det(R), 1.0)
+    # normals within 1e-10 rad of +x or -x, their cosine a rounding below 1 (as a normalised
+    # estimate comes out): +x stays, -x is turned half about z; neither is turned the other way
+    near = np.array([[0.9999999999999999, 1e-10, 0.0], [-0.9999999999999999, 0.0, 1e-10]])
+    R = _align_to_x(near)
+    assert np.allclose(np.einsum("kij,kj->ki", R, near), [1.0, 0.0, 0.0], atol=1e-9)
+    assert np.allclose(R[0], np.eye(3), atol=1e-9) and np.allclose(R[1], np.diag([-1.0, -1.0, 1.0]), atol=1e-9)
 
 
 @pytest.mark.parametrize("name", ["pvc_tee", "pvc_valve"])
