@@ -60,7 +60,8 @@ def test_alignment_rotations_send_normals_to_x():
     near = np.array([[0.9999999999999999, 1e-10, 0.0], [-0.9999999999999999, 0.0, 1e-10]])
     R = _align_to_x(near)
     assert np.allclose(np.einsum("kij,kj->ki", R, near), [1.0, 0.0, 0.0], atol=1e-9)
-    assert np.allclose(R[0], np.eye(3), atol=1e-9) and np.allclose(R[1], np.diag([-1.0, -1.0, 1.0]), atol=1e-9)
+    assert np.allclose(R[0], np.eye(3), atol=1e-9)
+    assert np.allclose(R[1], np.diag([-1.0, -1.0, 1.0]), atol=1e-9)
 
 
 @pytest.mark.parametrize("name", ["pvc_tee", "pvc_valve"])
