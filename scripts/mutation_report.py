@@ -108,6 +108,12 @@ def main() -> int:
         f"{'all':40s} {total['killed']:7d} {total['survived']:9d} {total['equivalent']:11d} "
         f"{score(total['killed'], tested)} {total['not run']:8d}"
     )
+    if total["not run"]:  # what the score is at least, whatever the mutants not run turn out to be
+        print(
+            f"{'all, not run counted as survived':40s} {total['killed']:7d} "
+            f"{total['survived'] + total['not run']:9d} {total['equivalent']:11d} "
+            f"{score(total['killed'], tested + total['not run'])}"
+        )
     if stale:
         print(f"\n{len(stale)} accepted equivalents whose function changed since (judge them again):")
         print("".join(f"  {name}\n" for name in stale), end="")

@@ -8,6 +8,7 @@ import pytest
 from scanbot.config import ReconstructionSpec
 from scanbot.estimators import model_cloud
 from scanbot.estimators.pca import UNDETERMINED, fit_to_seen_part, get_sign_pca, pca_frame, table1_rotation
+from scanbot.estimators.refine import icp_constraints
 from scanbot.geometry.se3 import inv_T, look_at, make_T, rpy_to_R, transform_points
 from scanbot.models import get_model
 from scanbot.perception.freespace import FreeSpace
@@ -174,6 +175,7 @@ def test_pca_refits_the_model_to_its_seen_part():
     # the winner's free-space share is reported, as the depth images give it
     seen_through = obs.free_space.violation(estimate.best, estimator.model.points, estimator.model.normals)
     assert estimate.details["free_space_violation"] == seen_through
+    assert estimate.details["icp_constraints"] == icp_constraints(obs.points_base, obs.normals_base)
 
 
 def test_fitting_to_the_seen_part_keeps_a_pose_whose_seen_part_is_the_cloud():
