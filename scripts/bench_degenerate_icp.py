@@ -6,8 +6,9 @@ For each object's scenario (scenes/<object>.yaml) and seed: the scan and the han
 calibration as `scanbot run` makes them, then the reconstruction twice, with the free ICP step
 (`reconstruction.icp_degenerate_ratio = 0`) and with the scenario's ratio
 (scanbot.perception.icp.constrained_step). Printed per run: how many keyframes' ICP left a
-motion at the encoders' pose (their last step's), the mean surface distance to the true mesh, and PPF's multi-view error on that reconstruction (symmetry-aware; the same
-estimator and free space as the pipeline's).
+motion at the encoders' pose (their last step's), the mean surface distance to the true mesh,
+and PPF's multi-view error on that reconstruction (symmetry-aware; the same estimator and free
+space as the pipeline's).
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ def run(name: str, seed: int, work: Path) -> list[str]:
         rec = result.reconstruction
         estimate = ppf.estimate_cloud(result.cloud)
         if estimate.best is None:
-            ppf_text = f"no estimate ({estimate.reason})"
+            ppf_text = f"no estimate ({estimate.no_estimate_reason})"
         else:
             rot, trans = symmetric_rt_errors(estimate.best, scan.T_base_obj_gt, info.symmetries())
             ppf_text = f"{np.degrees(rot):7.2f} deg {trans * 1000:6.2f} mm"

@@ -10,7 +10,8 @@ in ``mutants/`` with ``MUTANT_UNDER_TEST`` set before anything is imported, on w
 the mutant's module (the current tests/, copied into mutants/ first), for every mutant pass 1
 did not kill, including those it never reached; it records killed/survived with the hash of the
 mutated function's source (mutmut's, from its .meta files): a result counts on resuming only
-while the function is unchanged, and a survivor only while the tests are too (``--unjudged-only`` keeps older survivors, to finish a pass).
+while the function is unchanged, and a survivor only while the tests are too (``--unjudged-only``
+keeps older survivors, to finish a pass).
 
     python scripts/mutation_recheck.py mutants/results.txt --out mutants/recheck.txt
     python scripts/mutation_recheck.py mutants/results.txt --out mutants/recheck.txt --modules 'scanbot.config.*'

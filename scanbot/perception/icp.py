@@ -58,9 +58,10 @@ def trimmed_icp(
         p, q, n = src[best], target[idx[best]], target_normals[idx[best]]
         A = np.hstack([np.cross(p, n), n])
         b = -((p - q) * n).sum(axis=1)
-        x = np.linalg.solve(A.T @ A + 1e-12 * np.eye(6), A.T @ b)
+        H = A.T @ A
+        x = np.linalg.solve(H + 1e-12 * np.eye(6), A.T @ b)
         if degenerate_ratio > 0:
-            x, weak = constrained_step(x, p, n, degenerate_ratio)
+            x, weak = constrained_step(x, p, n, degenerate_ratio, normal_matrix=H)
         step = make_T(so3_exp(x[:3]), x[3:])
         src = src @ step[:3, :3].T + step[:3, 3]
         T = step @ T
@@ -69,19 +70,31 @@ def trimmed_icp(
     return IcpResult(T, rmse, initial, max_iterations, False, weak)
 
 
-def motion_constraints(p: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def motion_constraints(
+    p: np.ndarray, n: np.ndarray, normal_matrix: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """The point-to-plane normal matrix of points ``p`` with normals ``n`` (N, 3), analysed about
     their centroid c with rotations scaled by their RMS lever arm L, so that its eigenvalues
     compare translations and rotations alike and do not depend on where the base frame is:
-    (eigenvalues ascending, eigenvectors as columns over twists (L w, v + w x c), c, L)."""
+    (eigenvalues ascending, eigenvectors as columns over twists (L w, v + w x c), c, L).
+    ``normal_matrix``: A^T A about the origin (A = [p x n, n]) when the caller has it, as ICP
+    does: the centred matrix is then a 6 x 6 congruence of it, not another pass over the points."""
     c = p.mean(axis=0)
     lever = float(np.sqrt(np.mean(((p - c) ** 2).sum(axis=1)))) or 1.0
-    A_c = np.hstack([np.cross(p - c, n) / lever, n])
-    eigval, eigvec = np.linalg.eigh(A_c.T @ A_c)
+    if normal_matrix is None:
+        A = np.hstack([np.cross(p, n), n])
+        normal_matrix = A.T @ A
+    # the twist about the origin from the centred, scaled one: w = w_c / L, v = v_c + c x w_c / L
+    M = np.eye(6)
+    M[:3, :3] /= lever
+    M[3:, :3] = np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]]) / lever
+    eigval, eigvec = np.linalg.eigh(M.T @ normal_matrix @ M)
     return eigval, eigvec, c, lever
 
 
-def constrained_step(x: np.ndarray, p: np.ndarray, n: np.ndarray, ratio: float) -> tuple[np.ndarray, int]:
+def constrained_step(
+    x: np.ndarray, p: np.ndarray, n: np.ndarray, ratio: float, *, normal_matrix: np.ndarray | None = None
+) -> tuple[np.ndarray, int]:
     """The point-to-plane step x = (rotation vector, translation) about the origin, with its
     components along the weakly constrained motions removed (Zhang, Kaess and Singh, "On
     degeneracy of optimization-based state estimation problems", ICRA 2016: solution remapping).
@@ -91,8 +104,8 @@ def constrained_step(x: np.ndarray, p: np.ndarray, n: np.ndarray, ratio: float) 
     third axis; a profile along its length): the data cannot tell where the frame is along it,
     and a full step there only fits noise, by millimetres. The pose the frame came with (the
     encoders') is kept along those motions. Returns the step and how many motions it left out
-    (x itself, 0, when none is that weak)."""
-    eigval, eigvec, c, lever = motion_constraints(p, n)
+    (x itself, 0, when none is that weak). ``normal_matrix``: as for ``motion_constraints``."""
+    eigval, eigvec, c, lever = motion_constraints(p, n, normal_matrix)
     weak = eigval < ratio * eigval[-1]
     if not weak.any():
         return x, 0
