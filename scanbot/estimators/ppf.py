@@ -26,7 +26,7 @@ import numpy as np
 from scanbot.config import PPFSpec
 from scanbot.estimators.base import Estimate, Estimator, ModelCloud, register
 from scanbot.estimators.refine import free_space_violation, icp_constraints, select_and_polish
-from scanbot.geometry.se3 import make_T, project_to_so3, rotation_distance
+from scanbot.geometry.se3 import make_T, norms, project_to_so3, rotation_distances
 from scanbot.io import atomic_path, cache_dir, digest
 from scanbot.lazy import lazy_module
 from scanbot.perception.views import ObjectCloud
@@ -103,6 +103,7 @@ class PPFModel:
     alpha: np.ndarray  # alpha_m per entry
     dist_step: float
     max_dist: float
+    ranges: tuple | None = None  # key_ranges' lookup, built on first use (not stored)
 
 
 def train(model: ModelCloud, params: PPFSpec) -> PPFModel:
@@ -179,15 +180,69 @@ def load_or_train(model: ModelCloud, params: PPFSpec) -> tuple[PPFModel, bool]:
     return ppf, False
 
 
+DENSE_KEYS_MAX = 1 << 22  # feature keys looked up in a dense table up to this many (16 MB)
+
+
+def key_ranges(ppf: PPFModel, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(first entry, entry count) of each feature key in the model's sorted table, as
+    ``np.searchsorted`` left and right give them (a key it lacks: count 0). A dense table over the
+    key space when it is small (the default's 567,000 keys), one gather instead of two binary
+    searches; else a binary search among the distinct keys."""
+    if ppf.ranges is None:  # built once, assigned whole (views vote on two threads)
+        distinct, start, count = np.unique(ppf.keys, return_index=True, return_counts=True)
+        ranges = (distinct, start, count)
+        if len(distinct) and distinct[-1] < DENSE_KEYS_MAX:
+            first = np.zeros(int(distinct[-1]) + 1, np.int64)
+            n = np.zeros(int(distinct[-1]) + 1, np.int64)
+            first[distinct], n[distinct] = start, count
+            ranges = (None, first, n)
+        ppf.ranges = ranges
+    distinct, start, count = ppf.ranges
+    if distinct is None:
+        inside = keys < len(start)
+        k = np.where(inside, keys, 0)
+        return start[k], np.where(inside, count[k], 0)
+    at = np.minimum(np.searchsorted(distinct, keys), max(len(distinct) - 1, 0))
+    hit = distinct[at] == keys if len(distinct) else np.zeros(len(keys), bool)
+    return np.where(hit, start[at], 0), np.where(hit, count[at], 0)
+
+
+def wrap_2pi(d: np.ndarray) -> np.ndarray:
+    """d % 2 pi, bit for bit as np.remainder gives it (fmod, then + 2 pi where the signs
+    differ): by hand where |d| < 2 pi (fmod returns d there), by np.remainder beyond."""
+    a = d + np.where(d < 0, TWO_PI, 0.0)
+    wide = np.abs(d) >= TWO_PI
+    if wide.any():
+        a[wide] = d[wide] % TWO_PI
+    return a
+
+
+def smoothed_peaks(acc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per reference (first axis) of an (R, M, A) vote accumulator, smoothed circularly along
+    alpha (acc + (left + right) / 2: a vote near a bin edge belongs to both neighbours), the flat
+    index of the peak over (M, A), the first of equal ones, and its smoothed votes. Computed
+    doubled in integers: the halves are exact either way, so peaks and votes are those of the
+    float formula."""
+    smooth = 2 * acc
+    smooth[:, :, 1:] += acc[:, :, :-1]
+    smooth[:, :, 0] += acc[:, :, -1]
+    smooth[:, :, :-1] += acc[:, :, 1:]
+    smooth[:, :, -1] += acc[:, :, 0]
+    best = smooth.reshape(len(acc), -1).argmax(axis=1)
+    return best, smooth.reshape(len(acc), -1)[np.arange(len(acc)), best] / 2
+
+
 def vote(ppf: PPFModel, points: np.ndarray, normals: np.ndarray) -> list[tuple[np.ndarray, float]]:
     """One pose per scene reference point: the peak of its (model point, alpha) accumulator."""
     params = ppf.params
-    refs = np.arange(0, len(points), params.reference_stride)
+    stride = params.reference_stride
+    refs = np.arange(0, len(points), stride)
     R_scene = _align_to_x(normals)
     m = len(ppf.points)
     n_alpha = params.alpha_bins
     poses = []
-    chunk = max(1, 4_000_000 // max(1, m * n_alpha))  # bound the accumulator's memory
+    # references per accumulator: 125,000 bins (1 MB) stay in the cache (4 M took twice as long)
+    chunk = max(1, 125_000 // max(1, m * n_alpha))
     for start in range(0, len(refs), chunk):
         r = refs[start : start + chunk]
         ri, pj = np.meshgrid(r, np.arange(len(points)), indexing="ij")
@@ -200,26 +255,21 @@ def vote(ppf: PPFModel, points: np.ndarray, normals: np.ndarray) -> list[tuple[n
         near = dist <= ppf.max_dist
         ri, pj, keys = ri[near], pj[near], keys[near]
         alpha_s = pair_alpha(R_scene[ri], points[ri], points[pj])
-        lo = np.searchsorted(ppf.keys, keys, side="left")
-        hi = np.searchsorted(ppf.keys, keys, side="right")
-        counts = hi - lo
+        lo, counts = key_ranges(ppf, keys)
         total = int(counts.sum())
         if total == 0:
             continue
-        pair_of_entry = np.repeat(np.arange(len(keys)), counts)
-        offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
-        entry = np.repeat(lo, counts) + offsets
-        a = (alpha_s[pair_of_entry] - ppf.alpha[entry]) % TWO_PI
+        # entry e of pair p: lo[p] + (e - the first entry index of p)
+        entry = np.repeat(lo - (np.cumsum(counts) - counts), counts) + np.arange(total)
+        a = wrap_2pi(np.repeat(alpha_s, counts) - ppf.alpha[entry])
         a_bin = np.minimum((a * (n_alpha / TWO_PI)).astype(np.int64), n_alpha - 1)
-        local = np.searchsorted(r, ri[pair_of_entry])
-        flat = (local * m + ppf.ref[entry]) * n_alpha + a_bin
+        local = np.repeat((ri - r[0]) // stride * m, counts)  # ri's place in r, times m
+        flat = (local + ppf.ref[entry]) * n_alpha + a_bin
         acc = np.bincount(flat, minlength=len(r) * m * n_alpha).reshape(len(r), m, n_alpha)
-        # a vote near a bin edge belongs to both neighbours: smooth circularly along alpha
-        acc = acc + 0.5 * (np.roll(acc, 1, axis=2) + np.roll(acc, -1, axis=2))
-        best = acc.reshape(len(r), -1).argmax(axis=1)
+        best, peak_votes = smoothed_peaks(acc)
         for k, ref_idx in enumerate(r):
             mr, ab = divmod(int(best[k]), n_alpha)
-            votes = float(acc[k, mr, ab])
+            votes = float(peak_votes[k])
             if votes <= 0:
                 continue
             alpha = (ab + 0.5) * TWO_PI / n_alpha
@@ -236,16 +286,21 @@ def cluster_poses(
     """Greedy clustering (highest votes first); each cluster's pose is the vote-weighted mean
     (translation mean, chordal rotation mean), its score the summed votes. Best first."""
     clusters: list[list[tuple[np.ndarray, float]]] = []
+    heads = np.empty((len(poses), 4, 4))  # each cluster's first pose
     for T, v in sorted(poses, key=lambda x: -x[1]):
-        for members in clusters:
-            head = members[0][0]
-            if (
-                np.linalg.norm(T[:3, 3] - head[:3, 3]) < translation_m
-                and rotation_distance(T[:3, :3], head[:3, :3]) < rotation_rad
-            ):
-                members.append((T, v))
-                break
+        # the first cluster whose head is near, all heads at once (the distances equal
+        # np.linalg.norm's and rotation_distance's one by one)
+        H = heads[: len(clusters)]
+        near = (
+            (norms(H[:, :3, 3] - T[:3, 3]) < translation_m)
+            & (rotation_distances(T[:3, :3], H[:, :3, :3]) < rotation_rad)
+            if clusters
+            else np.zeros(0, bool)
+        )
+        if near.any():
+            clusters[int(np.argmax(near))].append((T, v))
         else:
+            heads[len(clusters)] = T
             clusters.append([(T, v)])
     out = []
     for members in clusters:

@@ -12,6 +12,41 @@ from scipy.spatial.transform import Rotation
 
 _EPS = 1e-12
 
+try:  # scipy's compiled conversions, without Rotation's array-API wrapping (~30 us a call)
+    from scipy.spatial.transform import _rotation_cy as _scipy_rotation
+
+    _FAST = all(hasattr(_scipy_rotation, f) for f in ("from_matrix", "as_rotvec", "from_rotvec", "as_matrix"))
+except ImportError:  # another scipy layout: Rotation, the same numbers a little slower
+    _FAST = False
+_EYE = np.eye(3)
+
+
+def _rotvecs(R: np.ndarray) -> np.ndarray:
+    """Rotation.from_matrix(R).as_rotvec() of (N, 3, 3) rotations, bit for bit. Rotation checks
+    each matrix (determinant > 0, Gramian within np.isclose of I) and orthogonalises one that
+    fails by SVD; where every one passes the same check here, its compiled conversion runs
+    without repeating it, else Rotation does all."""
+    if _FAST and len(R):
+        G = R @ np.transpose(R, (0, 2, 1))  # as Rotation forms it; isclose(G, I, atol=1e-12):
+        orthogonal = bool(np.all(np.abs(G - _EYE) <= 1e-12 + 1e-5 * _EYE))
+        # the sign of a determinant within 1e-5 of +-1, by cofactors
+        a = R.reshape(-1, 9).T
+        det = (
+            a[0] * (a[4] * a[8] - a[5] * a[7])
+            - a[1] * (a[3] * a[8] - a[5] * a[6])
+            + a[2] * (a[3] * a[7] - a[4] * a[6])
+        )
+        if orthogonal and bool(np.all(det > 0)):
+            return np.asarray(_scipy_rotation.as_rotvec(_scipy_rotation.from_matrix(R, assume_valid=True)))
+    return Rotation.from_matrix(R).as_rotvec()
+
+
+def _matrices(w: np.ndarray) -> np.ndarray:
+    """Rotation.from_rotvec(w).as_matrix() of (N, 3) rotation vectors, bit for bit."""
+    if _FAST and len(w):
+        return np.asarray(_scipy_rotation.as_matrix(_scipy_rotation.from_rotvec(w)))
+    return Rotation.from_rotvec(w).as_matrix()
+
 
 def make_T(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Build a transform from R, shape (3, 3), and t, shape (3,). Returns shape (4, 4) float64."""
@@ -39,23 +74,23 @@ def rpy_to_R(rpy_rad: np.ndarray) -> np.ndarray:
 
 def so3_exp(w: np.ndarray) -> np.ndarray:
     """Rodrigues: rotation vector w (axis * angle, rad), shape (3,) -> R, shape (3, 3)."""
-    return Rotation.from_rotvec(w).as_matrix()
+    return _matrices(np.asarray(w, float).reshape(1, 3))[0]
 
 
 def so3_log(R: np.ndarray) -> np.ndarray:
     """Rotation vector of R (angle in [0, pi]); robust near 0 and pi, unlike the raw eq. (4)."""
-    return Rotation.from_matrix(R).as_rotvec()
+    return _rotvecs(np.asarray(R, float).reshape(1, 3, 3))[0]
 
 
 def so3_exp_batch(w: np.ndarray) -> np.ndarray:
     """so3_exp of each row: rotation vectors, shape (N, 3) -> rotations, shape (N, 3, 3); equal
     to so3_exp row by row, bit for bit."""
-    return Rotation.from_rotvec(np.asarray(w, float).reshape(-1, 3)).as_matrix()
+    return _matrices(np.asarray(w, float).reshape(-1, 3))
 
 
 def so3_log_batch(R: np.ndarray) -> np.ndarray:
     """so3_log of each matrix: shape (N, 3, 3) -> (N, 3); equal to so3_log one by one."""
-    return Rotation.from_matrix(np.asarray(R, float).reshape(-1, 3, 3)).as_rotvec()
+    return _rotvecs(np.asarray(R, float).reshape(-1, 3, 3))
 
 
 def norms(V: np.ndarray) -> np.ndarray:

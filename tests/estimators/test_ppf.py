@@ -131,3 +131,54 @@ def test_estimator_names():
         get_estimator_class("sift")
     known = ", ".join(sorted(ESTIMATORS))  # plugins registered by other tests included
     assert str(info.value).startswith(f"unknown estimator 'sift': known estimators are {known}")
+
+
+def test_key_ranges_are_searchsorteds_in_the_dense_and_the_sparse_lookup(monkeypatch):
+    import scanbot.estimators.ppf as ppf_module
+
+    rng = np.random.default_rng(5)
+    info = get_model("pvc_tee")
+    table, _ = load_or_train(model_cloud(info, 0.004), PPFSpec())
+    # scene keys: ones the table has, ones it lacks, and ones past its largest key
+    keys = np.concatenate([rng.choice(table.keys, 500), rng.integers(0, table.keys[-1] + 1000, 500)])
+    lo = np.searchsorted(table.keys, keys, side="left")
+    count = np.searchsorted(table.keys, keys, side="right") - lo
+    for dense_max in (ppf_module.DENSE_KEYS_MAX, 0):  # 0: the binary search among distinct keys
+        monkeypatch.setattr(ppf_module, "DENSE_KEYS_MAX", dense_max)
+        table.ranges = None
+        got_lo, got_count = ppf_module.key_ranges(table, keys)
+        assert (table.ranges[0] is None) == (dense_max > 0)
+        np.testing.assert_array_equal(got_count, count)
+        has = count > 0  # where a key is missing its first entry is never used
+        np.testing.assert_array_equal(got_lo[has], lo[has])
+
+
+def test_alpha_wrap_is_nps_remainder_bit_for_bit_also_at_the_edges():
+    from scanbot.estimators.ppf import TWO_PI, wrap_2pi
+
+    rng = np.random.default_rng(6)
+    edges = [0.0, -0.0, TWO_PI, -TWO_PI, np.nextafter(TWO_PI, 0), np.nextafter(-TWO_PI, 0), 1e-300, -1e-300]
+    # float32 alphas rounded past pi make differences just beyond +-2 pi
+    beyond = [TWO_PI + 2e-7, -TWO_PI - 2e-7]
+    d = np.concatenate([edges, beyond, rng.uniform(-TWO_PI, TWO_PI, 10_000)])
+    got, expected = wrap_2pi(d), d % TWO_PI
+    assert np.array_equal(got, expected)
+    # a tiny negative difference rounds to 2 pi exactly (np.remainder's too): the binning's
+    # min(..., alpha_bins - 1) keeps it in the last bin
+    assert np.all((got >= 0) & (got <= TWO_PI))
+
+
+def test_smoothed_peaks_equal_the_float_formula_with_its_first_of_equal_peaks():
+    from scanbot.estimators.ppf import smoothed_peaks
+
+    rng = np.random.default_rng(7)
+    for n_alpha in (2, 3, 30):
+        # few distinct counts, so that equal peaks (and the circular wrap) are common
+        acc = rng.integers(0, 3, (50, 7, n_alpha))
+        acc[0] = 0
+        acc[1, 0, 0] = acc[1, 0, -1] = 5  # a peak across the wrap
+        smooth = acc + 0.5 * (np.roll(acc, 1, axis=2) + np.roll(acc, -1, axis=2))
+        best, votes = smoothed_peaks(acc)
+        expected = smooth.reshape(len(acc), -1).argmax(axis=1)
+        np.testing.assert_array_equal(best, expected)
+        np.testing.assert_array_equal(votes, smooth.reshape(len(acc), -1)[np.arange(len(acc)), expected])
