@@ -15,6 +15,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from scanbot.config import Line2DSpec
@@ -54,7 +55,8 @@ def match_frame(
 ) -> list[FrameMatch]:
     """The best matches of one frame (up to ``matches_per_frame``, distinct templates), with
     poses in the camera frame; matches without depth under their mask are dropped."""
-    matches, _ = lib.detector.match([rgb[..., ::-1].copy()], spec.similarity_threshold, [CLASS_ID])
+    bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)  # the channels swapped, as rgb[..., ::-1], in 2 % of the time
+    matches, _ = lib.detector.match([bgr], spec.similarity_threshold, [CLASS_ID])
     out: list[FrameMatch] = []
     K_inv = np.linalg.inv(intr.K)
     for m in matches:

@@ -29,8 +29,8 @@ import numpy as np
 from scanbot.config import ParticleSpec
 from scanbot.fusion.base import FusionResult, FusionStrategy, ViewEstimates, register
 from scanbot.fusion.means import chordal_mean, karcher_mean, weighted_translation_mean
-from scanbot.geometry.se3 import make_T, norms, so3_exp_batch, so3_log_batch
-from scanbot.geometry.symmetry import align_all_to_symmetric, align_to_symmetric
+from scanbot.geometry.se3 import make_T, norms, rotation_distances, so3_exp_batch, so3_log_batch
+from scanbot.geometry.symmetry import apply_symmetries, symmetric_traces
 
 # validation gate: the chi-square 99.9 % quantile for 12 degrees of freedom (four points x three
 # coordinates); an observation beyond it counts as at it, so a frame beyond it from every particle
@@ -51,6 +51,67 @@ def _perturb(
 def _stack(poses: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     T = np.asarray(poses, float).reshape(-1, 4, 4)
     return T[:, :3, :3].copy(), T[:, :3, 3].copy()
+
+
+def _clear_lead(values: np.ndarray, margin: float) -> bool:
+    """Whether the largest of each row of ``values`` (k, s) leads the next by more than margin."""
+    if values.shape[1] < 2:
+        return True
+    top2 = np.partition(values, -2, axis=1)[:, -2:]
+    return bool(np.all(top2[:, 1] - top2[:, 0] > margin))
+
+
+class SymmetryReference:
+    """The rotation by which the particles and the observations of a symmetric object are taken
+    as their nearest symmetric copy: the Karcher mean (eq. 6) of a subset of the particles.
+
+    Only which copy is nearest depends on it, never a number, so the chordal mean (eq. 10-11)
+    stands in for it where a bound on the distance between the two shows that every choice is
+    the same: the Karcher mean of rotations within rho < pi/2 of a point x lies within
+    |grad| / (rho cot rho) of x (the mean lies in that convex ball, where half the squared
+    distance to each rotation has a Hessian of at least rho cot rho on SO(3), curvature 1/4),
+    grad being the mean of the logarithms at x. A choice whose lead is within twice the bound
+    (an angle; sqrt(6) times it for a trace) is made with the Karcher mean, computed then, as is
+    every later one. The choices are those of the Karcher mean bit for bit: with a 2-fold
+    symmetry the Karcher mean is needed in one step of 20 on the default run (PPF, LINE-2D)."""
+
+    def __init__(self, R_exact: np.ndarray | None = None, R_set: np.ndarray | None = None) -> None:
+        self._set = R_set
+        if R_exact is not None:
+            self.R, self.bound_rad = R_exact, 0.0
+            return
+        self.R = chordal_mean(R_set)
+        logs = so3_log_batch(self.R.T @ R_set)
+        rho = float(norms(logs).max())
+        gradient = float(np.linalg.norm(logs.mean(0)))
+        if rho < 1e-9:  # all one rotation: the means agree to rounding
+            self.bound_rad = 1e-9
+        elif rho < np.pi / 2 - 1e-6:
+            self.bound_rad = gradient / (rho / np.tan(rho)) + 1e-9  # + the iteration's 1e-12 tolerance
+        else:
+            self.bound_rad = np.inf
+
+    def _exact(self) -> None:
+        self.R, self.bound_rad = karcher_mean(self._set), 0.0
+
+    def align_all(self, R: np.ndarray, t: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """align_all_to_symmetric with the reference's rotation."""
+        if len(S) == 1:
+            return R, t
+        traces = symmetric_traces(R, self.R, S)
+        if self.bound_rad > 0 and not _clear_lead(traces, 2 * np.sqrt(6) * self.bound_rad + 1e-9):
+            self._exact()
+            traces = symmetric_traces(R, self.R, S)
+        return apply_symmetries(R, t, S[np.argmax(traces, axis=1)])
+
+    def align(self, T: np.ndarray, S: np.ndarray) -> np.ndarray:
+        """align_to_symmetric with the reference's rotation."""
+        candidates = T @ S
+        angles = rotation_distances(self.R, candidates[:, :3, :3])
+        if self.bound_rad > 0 and not _clear_lead(-angles[None], 2 * self.bound_rad + 1e-9):
+            self._exact()
+            angles = rotation_distances(self.R, candidates[:, :3, :3])
+        return candidates[int(np.argmin(angles))]
 
 
 class FrameEvidence:
@@ -74,10 +135,10 @@ class FrameEvidence:
         self.t.append(t)
         self.weights.append(np.array([max(s, 1e-6) for _, s in observations]))
 
-    def log_likelihood(self, R: np.ndarray, t: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
+    def log_likelihood(self, R: np.ndarray, t: np.ndarray, ref: SymmetryReference) -> np.ndarray:
         """The log evidence (k,) of every frame so far at each pose (rotations (k, 3, 3),
-        translations (k, 3)), each observation as its symmetric copy nearest R_ref."""
-        R_obs, t_obs = align_all_to_symmetric(np.concatenate(self.R), np.concatenate(self.t), R_ref, self.S)
+        translations (k, 3)), each observation as its symmetric copy nearest the reference."""
+        R_obs, t_obs = ref.align_all(np.concatenate(self.R), np.concatenate(self.t), self.S)
         origin = t.mean(0)  # differences of squares stay exact to ~1e-12 m^2 near the object
         X = (R @ self.P_t + (t - origin)[:, :, None]).reshape(len(R), 12)
         B = (R_obs @ self.P_t + (t_obs - origin)[:, :, None]).reshape(len(R_obs), 12)
@@ -130,18 +191,18 @@ class ParticleFusion(FusionStrategy):
         converged_at = None
         belief = (R, t)
         steps = []  # (frame index, particle positions after resampling), for the recording
-        ref = first[0][0]
+        ref = SymmetryReference(first[0][0][:3, :3])
         for step, view in enumerate(views[1:], start=2):
             R, t = _perturb(R, t, rng, self.diffusion_m, self.diffusion_rad)  # prediction
             # the evidence cannot tell symmetric copies apart, and a mean over two is neither
-            R, t = align_all_to_symmetric(R, t, ref[:3, :3], evidence.S)
-            sub = slice(None, None, max(1, self.k // 50))
-            ref = make_T(karcher_mean(R[sub]), weighted_translation_mean(t[sub]))
-            obs = [(align_to_symmetric(ref, T, symmetries), s) for T, s in view.candidates]
+            R, t = ref.align_all(R, t, evidence.S)
+            if len(evidence.S) > 1:  # without symmetries no choice depends on the reference
+                ref = SymmetryReference(R_set=R[:: max(1, self.k // 50)])
+            obs = [(ref.align(T, evidence.S), s) for T, s in view.candidates]
             evidence.add(obs)
             # the object stands still: each particle is weighed by eq. (7) of every frame so far,
             # not of this frame alone, so that a run of wrong frames cannot take the belief
-            log_e = evidence.log_likelihood(R, t, ref[:3, :3])
+            log_e = evidence.log_likelihood(R, t, ref)
             weights = np.exp(log_e - log_e.max())
             weights /= weights.sum()
             # systematic resampling to k - k_a, plus k_a drawn from the observations
@@ -158,7 +219,7 @@ class ParticleFusion(FusionStrategy):
             R_new, t_new = _perturb(R_obs[draws], t_obs[draws], rng, self.diffusion_m, self.diffusion_rad)
             R, t = np.concatenate([resampled[0], R_new]), np.concatenate([resampled[1], t_new])
             belief = resampled
-        R_b, t_b = align_all_to_symmetric(*belief, ref[:3, :3], evidence.S)
+        R_b, t_b = ref.align_all(*belief, evidence.S)
         mean = make_T(karcher_mean(R_b), weighted_translation_mean(t_b))
         spread_m, spread_rad = self._spread(R_b, t_b)
         close = np.mean(norms(t_b - mean[:3, 3]) < 2 * self.converged_m)

@@ -64,11 +64,19 @@ def align_all_to_symmetric(
     the symmetry S of ``S`` (s, 4, 4) whose rotation is nearest R_ref (the first, on ties)."""
     if len(S) == 1:
         return R, t
-    # tr(R_ref^T R S) for every pose and symmetry: the largest is the nearest rotation
+    return apply_symmetries(R, t, S[np.argmax(symmetric_traces(R, R_ref, S), axis=1)])
+
+
+def symmetric_traces(R: np.ndarray, R_ref: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """tr(R_ref^T R S) (k, s) for every rotation of R (k, 3, 3) and symmetry of S (s, 4, 4): the
+    largest is the symmetric copy nearest R_ref (the angle is arccos((tr - 1) / 2))."""
     M = (R_ref.T @ R).reshape(len(R), 9)  # tr(M S) = sum of M_jl S_lj
-    traces = M @ np.swapaxes(S[:, :3, :3], 1, 2).reshape(len(S), 9).T
-    pick = S[np.argmax(traces, axis=1)]
-    return R @ pick[:, :3, :3], t + (R @ pick[:, :3, 3:])[:, :, 0]
+    return M @ np.swapaxes(S[:, :3, :3], 1, 2).reshape(len(S), 9).T
+
+
+def apply_symmetries(R: np.ndarray, t: np.ndarray, picks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each pose (R (k, 3, 3), t (k, 3)) composed with its symmetry (picks (k, 4, 4)): T @ S."""
+    return R @ picks[:, :3, :3], t + (R @ picks[:, :3, 3:])[:, :, 0]
 
 
 def axis_exchanges(tied: Sequence[bool]) -> list[np.ndarray]:

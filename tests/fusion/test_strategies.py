@@ -11,7 +11,7 @@ from scanbot.config import FUSION_SPECS, HMMSpec
 from scanbot.fusion import STRATEGIES, ViewEstimates, parse_fusion_list
 from scanbot.fusion.hmm import HMMFusion, transition_1d, viterbi
 from scanbot.fusion.mpape import combination_optimum
-from scanbot.fusion.particle import GATE_M2, FrameEvidence
+from scanbot.fusion.particle import GATE_M2, FrameEvidence, SymmetryReference
 from scanbot.geometry.se3 import look_at, make_T, rotation_distance
 from scanbot.geometry.symmetry import align_all_to_symmetric, align_to_symmetric
 from tests.helpers import perturb
@@ -114,8 +114,8 @@ def test_particle_evidence_takes_an_observation_as_its_symmetric_copy():
     as_is, as_copy = (FrameEvidence(P_t, [np.eye(4), S], 0.005) for _ in range(2))
     as_is.add([(TRUTH, 0.9)])
     as_copy.add([(TRUTH @ S, 0.9)])
-    log_e = as_is.log_likelihood(R, t, TRUTH[:3, :3])
-    assert np.allclose(as_copy.log_likelihood(R, t, TRUTH[:3, :3]), log_e, atol=1e-9)
+    log_e = as_is.log_likelihood(R, t, SymmetryReference(TRUTH[:3, :3]))
+    assert np.allclose(as_copy.log_likelihood(R, t, SymmetryReference(TRUTH[:3, :3])), log_e, atol=1e-9)
     # and against a worked value: one observation, weight w, sigma^2 / w per coordinate
     d2 = (R @ P_t + t[:, :, None] - (TRUTH[:3, :3] @ P_t + TRUTH[:3, 3:])) ** 2
     m2 = np.minimum(d2.sum(axis=(1, 2)) * 0.9 / 0.005**2, GATE_M2)
@@ -125,10 +125,10 @@ def test_particle_evidence_takes_an_observation_as_its_symmetric_copy():
     pair = FrameEvidence(P_t, [np.eye(4), S], 0.005)
     pair.add([(TRUTH, 0.9), (make_T(np.eye(3), TRUTH[:3, 3] + 0.5), 0.5)])
     expected = np.log(0.9 * np.exp(-0.5 * m2) + 0.5 * np.exp(-0.5 * GATE_M2))
-    assert np.allclose(pair.log_likelihood(R, t, TRUTH[:3, :3]), expected, atol=1e-9)
+    assert np.allclose(pair.log_likelihood(R, t, SymmetryReference(TRUTH[:3, :3])), expected, atol=1e-9)
     as_is.add([(TRUTH, 0.6)])  # and frames add up, each with its own weight
     m2_second = np.minimum(d2.sum(axis=(1, 2)) * 0.6 / 0.005**2, GATE_M2)
-    both = as_is.log_likelihood(R, t, TRUTH[:3, :3])
+    both = as_is.log_likelihood(R, t, SymmetryReference(TRUTH[:3, :3]))
     assert np.allclose(both, log_e + np.log(0.6) - 0.5 * m2_second, atol=1e-9)
 
 
