@@ -29,7 +29,14 @@ import numpy as np
 from scanbot.config import ParticleSpec
 from scanbot.fusion.base import FusionResult, FusionStrategy, ViewEstimates, register
 from scanbot.fusion.means import chordal_mean, karcher_mean, weighted_translation_mean
-from scanbot.geometry.se3 import make_T, norms, rotation_distances, so3_exp_batch, so3_log_batch
+from scanbot.geometry.se3 import (
+    make_T,
+    norms,
+    project_to_so3,
+    rotation_distances,
+    so3_exp_batch,
+    so3_log_batch,
+)
 from scanbot.geometry.symmetry import apply_symmetries, symmetric_traces
 
 # validation gate: the chi-square 99.9 % quantile for 12 degrees of freedom (four points x three
@@ -57,6 +64,8 @@ def _clear_lead(values: np.ndarray, margin: float) -> bool:
     """Whether the largest of each row of ``values`` (k, s) leads the next by more than margin."""
     if values.shape[1] < 2:
         return True
+    if values.shape[1] == 2:  # a 2-fold symmetry, the common case
+        return bool(np.all(np.abs(values[:, 0] - values[:, 1]) > margin))
     top2 = np.partition(values, -2, axis=1)[:, -2:]
     return bool(np.all(top2[:, 1] - top2[:, 0] > margin))
 
@@ -65,22 +74,23 @@ class SymmetryReference:
     """The rotation by which the particles and the observations of a symmetric object are taken
     as their nearest symmetric copy: the Karcher mean (eq. 6) of a subset of the particles.
 
-    Only which copy is nearest depends on it, never a number, so the chordal mean (eq. 10-11)
-    stands in for it where a bound on the distance between the two shows that every choice is
-    the same: the Karcher mean of rotations within rho < pi/2 of a point x lies within
-    |grad| / (rho cot rho) of x (the mean lies in that convex ball, where half the squared
-    distance to each rotation has a Hessian of at least rho cot rho on SO(3), curvature 1/4),
-    grad being the mean of the logarithms at x. A choice whose lead is within twice the bound
-    (an angle; sqrt(6) times it for a trace) is made with the Karcher mean, computed then, as is
-    every later one. The choices are those of the Karcher mean bit for bit: with a 2-fold
-    symmetry the Karcher mean is needed in one step of 20 on the default run (PPF, LINE-2D)."""
+    Only which copy is nearest depends on it, never a number. So the projection of the plain
+    mean onto SO(3) (the chordal mean, eq. 10-11) stands in for it where a bound on the distance
+    between the two shows every choice the same: the Karcher mean of rotations within
+    rho < pi/2 of a point x lies within |grad| / (rho cot rho) of x, grad being the mean of
+    the logarithms at x (the mean lies in that convex ball, where half the squared distance to
+    each rotation has a Hessian of at least rho cot rho: SO(3) has curvature 1/4). A choice
+    whose lead is within twice the bound (an angle; sqrt(6) times it for a trace) is made with
+    the Karcher mean, computed then, as is every later one. The choices are the Karcher mean's
+    bit for bit; on the default run (the tee, a 2-fold symmetry) LINE-2D + particle needs the
+    Karcher mean in 0 of 139 steps, PPF + particle in 8 of 14."""
 
     def __init__(self, R_exact: np.ndarray | None = None, R_set: np.ndarray | None = None) -> None:
         self._set = R_set
         if R_exact is not None:
             self.R, self.bound_rad = R_exact, 0.0
             return
-        self.R = chordal_mean(R_set)
+        self.R = project_to_so3(R_set.sum(0))
         logs = so3_log_batch(self.R.T @ R_set)
         rho = float(norms(logs).max())
         gradient = float(np.linalg.norm(logs.mean(0)))
@@ -105,13 +115,15 @@ class SymmetryReference:
         return apply_symmetries(R, t, S[np.argmax(traces, axis=1)])
 
     def align(self, T: np.ndarray, S: np.ndarray) -> np.ndarray:
-        """align_to_symmetric with the reference's rotation."""
+        """align_to_symmetric with the reference's rotation (the nearest by eq. 3, the first of
+        equal ones; with the stand-in, the largest trace, as clear)."""
         candidates = T @ S
-        angles = rotation_distances(self.R, candidates[:, :3, :3])
-        if self.bound_rad > 0 and not _clear_lead(-angles[None], 2 * self.bound_rad + 1e-9):
+        if self.bound_rad > 0:
+            traces = symmetric_traces(candidates[:, :3, :3], self.R, np.eye(4)[None])[:, 0]
+            if _clear_lead(traces[None], 2 * np.sqrt(6) * self.bound_rad + 1e-9):
+                return candidates[int(np.argmax(traces))]
             self._exact()
-            angles = rotation_distances(self.R, candidates[:, :3, :3])
-        return candidates[int(np.argmin(angles))]
+        return candidates[int(np.argmin(rotation_distances(self.R, candidates[:, :3, :3])))]
 
 
 class FrameEvidence:
@@ -125,30 +137,38 @@ class FrameEvidence:
         self.P_t = P_t  # (3, 4) the designated points, model frame
         self.S = np.asarray(symmetries, float).reshape(-1, 4, 4)
         self.sigma = sigma_m
-        self.R: list[np.ndarray] = []  # per frame (m, 3, 3), (m, 3), (m,)
-        self.t: list[np.ndarray] = []
-        self.weights: list[np.ndarray] = []
+        # every frame's observations, in order: (N, 3, 3), (N, 3), (N,); and each frame's count
+        self.R, self.t, self.weights = np.empty((0, 3, 3)), np.empty((0, 3)), np.empty(0)
+        self.counts: list[int] = []
+        self.last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # the latest frame's
 
     def add(self, observations: list[tuple[np.ndarray, float]]) -> None:
         R, t = _stack([T for T, _ in observations])
-        self.R.append(R)
-        self.t.append(t)
-        self.weights.append(np.array([max(s, 1e-6) for _, s in observations]))
+        w = np.array([max(s, 1e-6) for _, s in observations])
+        self.R, self.t = np.concatenate([self.R, R]), np.concatenate([self.t, t])
+        self.weights = np.concatenate([self.weights, w])
+        self.counts.append(len(w))
+        self.last = (R, t, w)
 
     def log_likelihood(self, R: np.ndarray, t: np.ndarray, ref: SymmetryReference) -> np.ndarray:
         """The log evidence (k,) of every frame so far at each pose (rotations (k, 3, 3),
         translations (k, 3)), each observation as its symmetric copy nearest the reference."""
-        R_obs, t_obs = ref.align_all(np.concatenate(self.R), np.concatenate(self.t), self.S)
+        R_obs, t_obs = ref.align_all(self.R, self.t, self.S)
         origin = t.mean(0)  # differences of squares stay exact to ~1e-12 m^2 near the object
         X = (R @ self.P_t + (t - origin)[:, :, None]).reshape(len(R), 12)
         B = (R_obs @ self.P_t + (t_obs - origin)[:, :, None]).reshape(len(R_obs), 12)
-        w = np.concatenate(self.weights)
-        d2 = np.maximum((X**2).sum(1)[:, None] + (B**2).sum(1)[None] - 2 * (X @ B.T), 0.0)
-        m2 = np.minimum(d2 * w / self.sigma**2, GATE_M2)
-        if len(w) == len(self.weights):  # one observation a frame: the log of each term directly
+        w = self.weights
+        # |X - B|^2 as |X|^2 + |B|^2 - 2 X.B, then the Mahalanobis term m2 = d2 w / sigma^2 at
+        # most the gate: in place, the same operations in the same order
+        m2 = (X**2).sum(1)[:, None] + (B**2).sum(1)[None] - 2 * (X @ B.T)
+        np.maximum(m2, 0.0, out=m2)
+        np.multiply(m2, w, out=m2)
+        np.divide(m2, self.sigma**2, out=m2)
+        np.minimum(m2, GATE_M2, out=m2)
+        if len(w) == len(self.counts):  # one observation a frame: the log of each term directly
             return np.log(w).sum() - 0.5 * m2.sum(1)
         like = w * np.exp(-0.5 * m2)  # (k, N)
-        starts = np.cumsum([0] + [len(x) for x in self.weights[:-1]])
+        starts = np.cumsum([0] + self.counts[:-1])
         return np.log(np.add.reduceat(like, starts, axis=1)).sum(1)
 
 
@@ -214,7 +234,7 @@ class ParticleFusion(FusionStrategy):
                 spread_m, spread_rad = self._spread(*resampled)
                 if spread_m <= self.converged_m and spread_rad <= self.converged_rad:
                     converged_at = step
-            R_obs, t_obs, w = evidence.R[-1], evidence.t[-1], evidence.weights[-1]  # this frame's
+            R_obs, t_obs, w = evidence.last  # this frame's
             draws = rng.choice(len(obs), size=self.k_a, p=w / w.sum())
             R_new, t_new = _perturb(R_obs[draws], t_obs[draws], rng, self.diffusion_m, self.diffusion_rad)
             R, t = np.concatenate([resampled[0], R_new]), np.concatenate([resampled[1], t_new])
