@@ -65,35 +65,47 @@ def refine_pose(
     cos_max = np.cos(np.radians(max_normal_angle_deg))
     T = inv_T(T_base_obj)  # T_obj_base: moves observed points into the model frame
     distances = max_correspondence_m if isinstance(max_correspondence_m, tuple) else (max_correspondence_m,)
-    fitness, rmse = 0.0, np.inf
+    fitness, r_last = 0.0, None
+    query = np.empty((len(points_base), 6))  # (position, weighted normal) of each observed point
     for distance in distances:
         max_step_m = distance  # a step never jumps farther than the correspondences reach
         for _ in range(iterations):
             p = points_base @ T[:3, :3].T + T[:3, 3]
             n_src = normals_base @ T[:3, :3].T
+            query[:, :3] = p
+            np.multiply(NORMAL_WEIGHT_M, n_src, out=query[:, 3:])
             # in 6D, a kept match lies within the reach and within max_normal_angle_deg of normal
             bound = np.hypot(distance, NORMAL_WEIGHT_M * np.sqrt(2 - 2 * cos_max))
-            d6, idx = tree.query(np.hstack([p, NORMAL_WEIGHT_M * n_src]), distance_upper_bound=bound)
-            found = np.isfinite(d6)
-            idx = np.where(found, idx, 0)
+            d6, idx = tree.query(query, distance_upper_bound=bound)
             # the nearest in 6D counts if it lies within reach and its normal agrees
-            near = found & (np.linalg.norm(model.points[idx] - p, axis=-1) < distance)
-            agree = near & ((model.normals[idx] * n_src).sum(-1) > cos_max)
+            rows = np.nonzero(np.isfinite(d6))[0]
+            q, p_rows = model.points[idx[rows]], p[rows]
+            rows = rows[np.linalg.norm(q - p_rows, axis=-1) < distance]
+            n = model.normals[idx[rows]]
+            agree = (n * n_src[rows]).sum(-1) > cos_max
             if agree.sum() < 6:
                 break
-            rows = np.nonzero(agree)[0]
-            q, n = model.points[idx[rows]], model.normals[idx[rows]]
+            rows, n = rows[agree], n[agree]
+            q = model.points[idx[rows]]
             src = p[rows]
             r = ((src - q) * n).sum(1)
             keep = np.argsort(np.abs(r))[: max(6, int(inlier_ratio * len(r)))]
             src, n, r = src[keep], n[keep], r[keep]
-            c = 4.685 * max(np.median(np.abs(r)) / 0.6745, 1e-5)  # Tukey biweight, robust scale
-            w = np.where(np.abs(r) < c, (1 - (r / c) ** 2) ** 2, 0.0)
-            A = np.hstack([np.cross(src, n), n])
-            H = (A * w[:, None]).T @ A
+            # |r| is sorted now: its median is the middle value, or the mean of the middle two
+            abs_r, mid = np.abs(r), len(r) // 2
+            median = abs_r[mid] if len(r) % 2 else (abs_r[mid - 1] + abs_r[mid]) / 2
+            c = 4.685 * max(median / 0.6745, 1e-5)  # Tukey biweight, robust scale
+            w = np.where(abs_r < c, (1 - (r / c) ** 2) ** 2, 0.0)
+            A = np.empty((len(r), 6))  # (src x n, n), the cross product as np.cross computes it
+            A[:, 0] = src[:, 1] * n[:, 2] - src[:, 2] * n[:, 1]
+            A[:, 1] = src[:, 2] * n[:, 0] - src[:, 0] * n[:, 2]
+            A[:, 2] = src[:, 0] * n[:, 1] - src[:, 1] * n[:, 0]
+            A[:, 3:] = n
+            Aw_T = (A * w[:, None]).T
+            H = Aw_T @ A
             # damping: a flat or cylindrical patch leaves directions unconstrained; keep them still
             H += (1e-6 * np.trace(H) + 1e-12) * np.eye(6)
-            x = -np.linalg.solve(H, (A * w[:, None]).T @ r)
+            x = -np.linalg.solve(H, Aw_T @ r)
             scale = min(
                 1.0,
                 max_step_m / max(np.linalg.norm(x[3:]), 1e-12),
@@ -102,10 +114,10 @@ def refine_pose(
             x *= scale
             step = make_T(so3_exp(x[:3]), x[3:])
             T = step @ T
-            fitness = len(rows) / len(points_base)
-            rmse = float(np.sqrt(np.mean(r**2)))
+            fitness, r_last = len(rows) / len(points_base), r
             if np.linalg.norm(x[3:]) < tol_m and np.linalg.norm(x[:3]) < tol_rad:
                 break
+    rmse = np.inf if r_last is None else float(np.sqrt(np.mean(r_last**2)))
     return inv_T(T), float(fitness), rmse
 
 
