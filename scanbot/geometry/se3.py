@@ -12,12 +12,32 @@ from scipy.spatial.transform import Rotation
 
 _EPS = 1e-12
 
-try:  # scipy's compiled conversions, without Rotation's array-API wrapping (~30 us a call)
-    from scipy.spatial.transform import _rotation_cy as _scipy_rotation
 
-    _FAST = all(hasattr(_scipy_rotation, f) for f in ("from_matrix", "as_rotvec", "from_rotvec", "as_matrix"))
-except ImportError:  # another scipy layout: Rotation, the same numbers a little slower
-    _FAST = False
+def _fast_conversions_agree() -> bool:
+    """Whether scipy's compiled rotation conversions (a private module, _rotation_cy with
+    ``assume_valid`` in scipy 1.17) exist here and give Rotation's numbers on a sample, so that
+    another scipy falls back to Rotation rather than to other numbers."""
+    try:
+        from scipy.spatial.transform import _rotation_cy as cy
+
+        w = np.array([[0.3, -1.2, 2.0], [1e-5, 2e-5, -1e-5], [0.0, 0.0, 3.1415926]])
+        R = Rotation.from_rotvec(w).as_matrix()
+        return bool(
+            np.array_equal(np.asarray(cy.as_matrix(cy.from_rotvec(w))), R)
+            and np.array_equal(
+                np.asarray(cy.as_rotvec(cy.from_matrix(R, assume_valid=True))),
+                Rotation.from_matrix(R).as_rotvec(),
+            )
+        )
+    except (ImportError, AttributeError, TypeError, ValueError):
+        return False
+
+
+# scipy's compiled conversions without Rotation's array-API wrapping (~30 us a call), where they
+# agree with it; else Rotation itself, the same numbers a little slower
+_FAST = _fast_conversions_agree()
+if _FAST:
+    from scipy.spatial.transform import _rotation_cy as _scipy_rotation
 _EYE = np.eye(3)
 
 

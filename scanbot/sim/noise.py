@@ -52,20 +52,33 @@ def incidence_angle_rad(depth_m: np.ndarray, intr: Intrinsics) -> np.ndarray:
     with the ray (x, y, 1) is z, so cos(theta) = z / (|n| |ray|). pi/2 where there is no depth.
     """
     z = depth_m.astype(np.float32)
-    dz_du = np.zeros_like(z)
-    dz_dv = np.zeros_like(z)
-    dz_du[:, 1:-1] = 0.5 * (z[:, 2:] - z[:, :-2])
-    dz_dv[1:-1] = 0.5 * (z[2:] - z[:-2])
-    dz_du[:, 0], dz_du[:, -1] = dz_du[:, 1], dz_du[:, -2]
-    dz_dv[0], dz_dv[-1] = dz_dv[1], dz_dv[-2]
+    # in place where it can be (300 k pixels a frame), each value computed as written in the
+    # docstring's order: gu = fx * 0.5 (z[u+1] - z[u-1]), nz = (gu x + gv y) + z, ...
+    gu = np.zeros_like(z)
+    gv = np.zeros_like(z)
+    np.subtract(z[:, 2:], z[:, :-2], out=gu[:, 1:-1])
+    gu[:, 1:-1] *= np.float32(0.5)
+    np.subtract(z[2:], z[:-2], out=gv[1:-1])
+    gv[1:-1] *= np.float32(0.5)
+    gu[:, 0], gu[:, -1] = gu[:, 1], gu[:, -2]
+    gv[0], gv[-1] = gv[1], gv[-2]
     x, y, ray_norm = _ray_terms(intr)
-    gu = dz_du * np.float32(intr.fx)
-    gv = dz_dv * np.float32(intr.fy)
-    nz = gu * x + gv * y + z
-    n_norm = np.sqrt(gu * gu + gv * gv + nz * nz)
+    gu *= np.float32(intr.fx)
+    gv *= np.float32(intr.fy)
+    nz = gu * x
+    nz += gv * y
+    nz += z
+    n_norm = gu * gu
+    n_norm += gv * gv
+    nz *= nz
+    n_norm += nz
+    np.sqrt(n_norm, out=n_norm)
+    n_norm *= ray_norm
     with np.errstate(divide="ignore", invalid="ignore"):
-        cos = z / (n_norm * ray_norm)
-    theta = np.arccos(np.clip(np.nan_to_num(cos, nan=0.0), 0.0, 1.0))
+        cos = np.divide(z, n_norm, out=n_norm)
+    np.nan_to_num(cos, copy=False, nan=0.0)
+    np.clip(cos, 0.0, 1.0, out=cos)
+    theta = np.arccos(cos, out=cos)
     theta[z <= 0] = np.float32(np.pi / 2)
     return theta
 
