@@ -41,6 +41,13 @@ def _tree(model: ModelCloud) -> cKDTree:
     return entry[1]
 
 
+def median_of_sorted(x: np.ndarray) -> float:
+    """np.median of an ascending array, bit for bit, without its partition: the middle value,
+    or the mean of the middle two."""
+    mid = len(x) // 2
+    return x[mid] if len(x) % 2 else (x[mid - 1] + x[mid]) / 2
+
+
 def refine_pose(
     T_base_obj: np.ndarray,
     points_base: np.ndarray,
@@ -91,10 +98,8 @@ def refine_pose(
             r = ((src - q) * n).sum(1)
             keep = np.argsort(np.abs(r))[: max(6, int(inlier_ratio * len(r)))]
             src, n, r = src[keep], n[keep], r[keep]
-            # |r| is sorted now: its median is the middle value, or the mean of the middle two
-            abs_r, mid = np.abs(r), len(r) // 2
-            median = abs_r[mid] if len(r) % 2 else (abs_r[mid - 1] + abs_r[mid]) / 2
-            c = 4.685 * max(median / 0.6745, 1e-5)  # Tukey biweight, robust scale
+            abs_r = np.abs(r)  # sorted now
+            c = 4.685 * max(median_of_sorted(abs_r) / 0.6745, 1e-5)  # Tukey biweight, robust scale
             w = np.where(abs_r < c, (1 - (r / c) ** 2) ** 2, 0.0)
             A = np.empty((len(r), 6))  # (src x n, n), the cross product as np.cross computes it
             A[:, 0] = src[:, 1] * n[:, 2] - src[:, 2] * n[:, 1]

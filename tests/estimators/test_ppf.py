@@ -140,7 +140,9 @@ def test_key_ranges_are_searchsorteds_in_the_dense_and_the_sparse_lookup(monkeyp
     info = get_model("pvc_tee")
     table, _ = load_or_train(model_cloud(info, 0.004), PPFSpec())
     # scene keys: ones the table has, ones it lacks, and ones past its largest key
-    keys = np.concatenate([rng.choice(table.keys, 500), rng.integers(0, table.keys[-1] + 1000, 500)])
+    keys = np.concatenate(
+        [table.keys[[0, -1]], rng.choice(table.keys, 500), rng.integers(0, table.keys[-1] + 1000, 500)]
+    )  # the first and the last key too: the ends of the lookup
     lo = np.searchsorted(table.keys, keys, side="left")
     count = np.searchsorted(table.keys, keys, side="right") - lo
     for dense_max in (ppf_module.DENSE_KEYS_MAX, 0):  # 0: the binary search among distinct keys
@@ -182,3 +184,47 @@ def test_smoothed_peaks_equal_the_float_formula_with_its_first_of_equal_peaks():
         expected = smooth.reshape(len(acc), -1).argmax(axis=1)
         np.testing.assert_array_equal(best, expected)
         np.testing.assert_array_equal(votes, smooth.reshape(len(acc), -1)[np.arange(len(acc)), expected])
+
+
+def test_votes_equal_the_textbook_accumulation():
+    # the accumulation written plainly (two binary searches, np.remainder, float smoothing by
+    # np.roll, the reference found by search): vote's peaks and votes must be these, bit for bit
+    from scanbot.estimators.ppf import TWO_PI, _align_to_x, orient_from_mean, pair_alpha, subsample, vote
+
+    info = get_model("pvc_tee")
+    model = model_cloud(info, 0.004)
+    table, _ = load_or_train(model, PPFSpec())
+    T = make_T(rpy_to_R(np.array([0.3, -0.5, 1.1])), np.array([0.5, 0.1, 0.02]))
+    points, normals = subsample(
+        transform_points(T, model.points[::3]), model.normals[::3] @ T[:3, :3].T, table.dist_step
+    )
+    normals = orient_from_mean(points, normals)
+    params, m, n_alpha = table.params, len(table.points), table.params.alpha_bins
+    R_scene = _align_to_x(normals)
+    expected = []
+    for ref in range(0, len(points), params.reference_stride):
+        others = np.array([j for j in range(len(points)) if j != ref])
+        keys, dist = pair_features(points[[ref] * len(others)], normals[[ref] * len(others)], points[others],
+                                   normals[others], table.dist_step, params.angle_bins)  # fmt: skip
+        others, keys = others[dist <= table.max_dist], keys[dist <= table.max_dist]
+        alpha_s = pair_alpha(R_scene[[ref] * len(others)], points[[ref] * len(others)], points[others])
+        acc = np.zeros((m, n_alpha))
+        lo, hi = np.searchsorted(table.keys, keys, "left"), np.searchsorted(table.keys, keys, "right")
+        for k in range(len(keys)):
+            for e in range(lo[k], hi[k]):
+                a = (alpha_s[k] - table.alpha[e]) % TWO_PI
+                acc[table.ref[e], min(int(a * (n_alpha / TWO_PI)), n_alpha - 1)] += 1
+        smooth = acc + 0.5 * (np.roll(acc, 1, axis=1) + np.roll(acc, -1, axis=1))
+        best = int(smooth.argmax())
+        if smooth.flat[best] > 0:
+            expected.append((ref, divmod(best, n_alpha), float(smooth.flat[best])))
+    got = vote(table, points, normals)
+    assert len(got) == len(expected) > 10
+    for (T_got, votes), (ref, (mr, ab), votes_expected) in zip(got, expected, strict=True):
+        assert votes == votes_expected
+        # the pose is the one that reference point and peak make
+        alpha = (ab + 0.5) * TWO_PI / n_alpha
+        c, s = np.cos(alpha), np.sin(alpha)
+        R = R_scene[ref].T @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]) @ table.R_align[mr]
+        assert np.array_equal(T_got[:3, :3], R)
+        assert np.array_equal(T_got[:3, 3], points[ref] - R @ table.points[mr])

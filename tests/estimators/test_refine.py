@@ -111,3 +111,12 @@ def test_without_trimming_the_robust_weights_alone_reject_the_flying_pixels(tee)
     T, _, _ = _refine(points, normals, model, inlier_ratio=1.0)  # every correspondence kept
     err = errors(T, T_TRUE, info)
     assert err.trans_err_mm < 0.1 and err.rot_err_deg < 0.05, err
+
+
+def test_the_median_of_a_sorted_array_is_nps_bit_for_bit():
+    from scanbot.estimators.refine import median_of_sorted
+
+    rng = np.random.default_rng(9)
+    for n in (1, 2, 3, 4, 7, 200, 201):
+        x = np.sort(np.abs(rng.normal(size=n)) * 1e-3)
+        assert median_of_sorted(x) == np.median(x)

@@ -75,3 +75,46 @@ def test_choices_equal_the_karcher_means_clear_ones_without_it_and_close_ones_wi
         expected = align_all_to_symmetric(Ts[:, :3, :3], Ts[:, :3, 3], exact, S)
         assert np.array_equal(got[0], expected[0]) and np.array_equal(got[1], expected[1])
         assert (ref.bound_rad == 0.0) == needs_exact  # the Karcher mean was computed only for these
+
+
+def test_with_four_copies_the_runner_up_decides_too():
+    # a 4-fold symmetry (a square box's quarter turns): an observation 45 deg about the axis
+    # from the reference lies between two copies; ones turned 10 deg lie clearly in one
+    rng = np.random.default_rng(14)
+    quarters = np.array(
+        [make_T(Rotation.from_rotvec([0, 0, k * np.pi / 2]).as_matrix(), np.zeros(3)) for k in range(4)]
+    )
+    R_set = _cluster(rng, 50, 0.05)
+    exact = karcher_mean(R_set)
+    turned = lambda a: make_T(exact @ Rotation.from_rotvec([0, 0, a]).as_matrix(), np.zeros(3))  # noqa: E731
+    for angles, needs_exact in (
+        (np.radians([10, 100, 190, -80]), False),
+        (np.radians([45, 44.99, 135.01]), True),
+    ):
+        ref = SymmetryReference(R_set=R_set)
+        Ts = np.array([turned(a) for a in angles])
+        got = ref.align_all(Ts[:, :3, :3], Ts[:, :3, 3], quarters)
+        expected = align_all_to_symmetric(Ts[:, :3, :3], Ts[:, :3, 3], exact, quarters)
+        assert np.array_equal(got[0], expected[0]) and np.array_equal(got[1], expected[1])
+        assert (ref.bound_rad == 0.0) == needs_exact
+
+
+def test_a_lead_under_twice_the_bound_asks_for_the_karcher_mean():
+    # both the best and the runner-up trace move by up to sqrt(6) x the bound when the stand-in
+    # is replaced by the Karcher mean, so a lead of 1.5 sqrt(6) bounds is not clear; 2.5 is
+    rng = np.random.default_rng(15)
+    R_set = _cluster(rng, 50, 0.1)
+    exact = make_T(karcher_mean(R_set), np.zeros(3))
+    for factor, needs_exact in ((1.5, True), (2.5, False)):
+        for single in (True, False):
+            ref = SymmetryReference(R_set=R_set)
+            # about z from the stand-in by a: traces 1 + 2 cos a and 1 - 2 cos a, a lead of 4 cos a
+            a = np.arccos(factor * np.sqrt(6) * ref.bound_rad / 4)
+            T = make_T(ref.R @ Rotation.from_rotvec([0, 0, a]).as_matrix(), np.zeros(3))
+            if single:
+                assert np.array_equal(ref.align(T, S), align_to_symmetric(exact, T, list(S)))
+            else:
+                got = ref.align_all(T[None, :3, :3], T[None, :3, 3], S)
+                expected = align_all_to_symmetric(T[None, :3, :3], T[None, :3, 3], exact[:3, :3], S)
+                assert np.array_equal(got[0], expected[0])
+            assert (ref.bound_rad == 0.0) == needs_exact, (factor, single)
