@@ -108,7 +108,7 @@ def isolated_stage_times(run_dir: Path, scenario_path: Path) -> dict[str, float]
         ]
         for strategy in setup.estimation.fusion:
             out[f"fusion {name} + {strategy}"] = statistics.median(
-                fuse(strategy, view_estimates, setup, truth)["time_s"] for _ in range(3)
+                fuse(strategy, view_estimates, setup, truth)["time_s"] for _ in range(7)
             )
     return out
 

@@ -75,23 +75,34 @@ class SymmetryReference:
     as their nearest symmetric copy: the Karcher mean (eq. 6) of a subset of the particles.
 
     Only which copy is nearest depends on it, never a number. So the projection of the plain
-    mean onto SO(3) (the chordal mean, eq. 10-11) stands in for it where a bound on the distance
-    between the two shows every choice the same: the Karcher mean of rotations within
-    rho < pi/2 of a point x lies within |grad| / (rho cot rho) of x, grad being the mean of
-    the logarithms at x (the mean lies in that convex ball, where half the squared distance to
-    each rotation has a Hessian of at least rho cot rho: SO(3) has curvature 1/4). A choice
-    whose lead is within twice the bound (an angle; sqrt(6) times it for a trace) is made with
-    the Karcher mean, computed then, as is every later one. The choices are the Karcher mean's
-    bit for bit; on the default run (the tee, a 2-fold symmetry) LINE-2D + particle needs the
-    Karcher mean in 0 of 139 steps, PPF + particle in 8 of 14."""
+    mean onto SO(3) (the chordal mean, eq. 10-11), x, stands in for it where a bound on the
+    distance between the two shows every choice the same. The Karcher mean of rotations within
+    rho < pi/2 of x lies in that convex ball, so rho is a bound (from the traces alone); and
+    within |grad| / (rho cot rho) of x, grad being the mean of the logarithms at x (half the
+    squared distance to each rotation has a Hessian of at least rho cot rho there: SO(3) has
+    curvature 1/4), the bound computed where the first leaves a choice unclear. A choice whose
+    lead is within twice the bound (an angle; sqrt(6) times it for a trace) is made with the
+    Karcher mean, computed then, as is every later one. The choices are the Karcher mean's bit
+    for bit; on the default run (the tee, a 2-fold symmetry) LINE-2D + particle needs the
+    tighter bound in 8 of 139 steps and the Karcher mean in none, PPF + particle the Karcher
+    mean in 8 of 14."""
 
     def __init__(self, R_exact: np.ndarray | None = None, R_set: np.ndarray | None = None) -> None:
         self._set = R_set
+        self._tight = True
         if R_exact is not None:
             self.R, self.bound_rad = R_exact, 0.0
             return
         self.R = project_to_so3(R_set.sum(0))
-        logs = so3_log_batch(self.R.T @ R_set)
+        # first the coarse bound, rho itself (the mean lies in the ball), from the traces
+        # tr(x^T R_i) alone; 1e-7 covers arccos's rounding near 0
+        cos = (R_set.reshape(-1, 9) @ self.R.reshape(9) - 1) / 2
+        rho = float(np.arccos(np.clip(cos.min(), -1.0, 1.0))) + 1e-7
+        self.bound_rad, self._tight = (rho, False) if rho < np.pi / 2 - 1e-6 else (np.inf, True)
+
+    def tighten(self) -> None:
+        """The bound |grad| / (rho cot rho), from the logarithms at the stand-in."""
+        logs = so3_log_batch(self.R.T @ self._set)
         rho = float(norms(logs).max())
         gradient = float(np.linalg.norm(logs.mean(0)))
         if rho < 1e-9:  # all one rotation: the means agree to rounding
@@ -100,16 +111,30 @@ class SymmetryReference:
             self.bound_rad = gradient / (rho / np.tan(rho)) + 1e-9  # + the iteration's 1e-12 tolerance
         else:
             self.bound_rad = np.inf
+        self._tight = True
 
     def _exact(self) -> None:
         self.R, self.bound_rad = karcher_mean(self._set), 0.0
+
+    def _clear(self, traces: np.ndarray) -> bool:
+        """Whether every row's largest trace leads by more than twice the stand-in's trace error
+        (sqrt(6) x the bound); the bound tightened first where the coarse one leaves it unclear.
+        With the Karcher mean itself every choice is clear."""
+        if self.bound_rad == 0:
+            return True
+        if _clear_lead(traces, 2 * np.sqrt(6) * self.bound_rad + 1e-9):
+            return True
+        if not self._tight:
+            self.tighten()
+            return self._clear(traces)
+        return False
 
     def align_all(self, R: np.ndarray, t: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """align_all_to_symmetric with the reference's rotation."""
         if len(S) == 1:
             return R, t
         traces = symmetric_traces(R, self.R, S)
-        if self.bound_rad > 0 and not _clear_lead(traces, 2 * np.sqrt(6) * self.bound_rad + 1e-9):
+        if not self._clear(traces):
             self._exact()
             traces = symmetric_traces(R, self.R, S)
         return apply_symmetries(R, t, S[np.argmax(traces, axis=1)])
@@ -120,7 +145,7 @@ class SymmetryReference:
         candidates = T @ S
         if self.bound_rad > 0:
             traces = symmetric_traces(candidates[:, :3, :3], self.R, np.eye(4)[None])[:, 0]
-            if _clear_lead(traces[None], 2 * np.sqrt(6) * self.bound_rad + 1e-9):
+            if self._clear(traces[None]):
                 return candidates[int(np.argmax(traces))]
             self._exact()
         return candidates[int(np.argmin(rotation_distances(self.R, candidates[:, :3, :3])))]

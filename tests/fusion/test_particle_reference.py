@@ -33,8 +33,10 @@ def test_the_bound_holds_the_karcher_mean_within_it_from_tight_clusters_to_ones_
         R = _cluster(rng, 50, spread, outliers, far)
         ref = SymmetryReference(R_set=R)
         gap = rotation_distance(chordal_mean(R), karcher_mean(R))
-        assert np.isfinite(ref.bound_rad)
-        assert gap <= ref.bound_rad, (trial, gap, ref.bound_rad)
+        coarse = ref.bound_rad  # the particles' largest angle from the stand-in
+        assert np.isfinite(coarse) and gap <= coarse, (trial, gap, coarse)
+        ref.tighten()
+        assert gap <= ref.bound_rad <= coarse, (trial, gap, ref.bound_rad)
         # and it is no empty promise: within 20 times the true gap (+ its 1e-9 floor)
         assert ref.bound_rad <= 20 * gap + 2e-9, (trial, gap, ref.bound_rad)
 
@@ -108,6 +110,7 @@ def test_a_lead_under_twice_the_bound_asks_for_the_karcher_mean():
     for factor, needs_exact in ((1.5, True), (2.5, False)):
         for single in (True, False):
             ref = SymmetryReference(R_set=R_set)
+            ref.tighten()
             # about z from the stand-in by a: traces 1 + 2 cos a and 1 - 2 cos a, a lead of 4 cos a
             a = np.arccos(factor * np.sqrt(6) * ref.bound_rad / 4)
             T = make_T(ref.R @ Rotation.from_rotvec([0, 0, a]).as_matrix(), np.zeros(3))
@@ -118,3 +121,15 @@ def test_a_lead_under_twice_the_bound_asks_for_the_karcher_mean():
                 expected = align_all_to_symmetric(T[None, :3, :3], T[None, :3, 3], exact[:3, :3], S)
                 assert np.array_equal(got[0], expected[0])
             assert (ref.bound_rad == 0.0) == needs_exact, (factor, single)
+
+
+def test_the_coarse_bound_is_tightened_only_where_it_leaves_a_choice_unclear():
+    rng = np.random.default_rng(16)
+    R_set = _cluster(rng, 50, 0.1)
+    exact = make_T(karcher_mean(R_set), np.zeros(3))
+    for a_deg, tightened in ((30.0, False), (89.0, True)):
+        ref = SymmetryReference(R_set=R_set)
+        coarse = ref.bound_rad
+        T = make_T(ref.R @ Rotation.from_rotvec([0, 0, np.radians(a_deg)]).as_matrix(), np.zeros(3))
+        assert np.array_equal(ref.align(T, S), align_to_symmetric(exact, T, list(S)))
+        assert (ref.bound_rad != coarse) == tightened
