@@ -180,7 +180,8 @@ def load_or_train(model: ModelCloud, params: PPFSpec) -> tuple[PPFModel, bool]:
     return ppf, False
 
 
-DENSE_KEYS_MAX = 1 << 22  # a dense lookup up to this many keys: two int64 arrays, at most 64 MB (default 9 MB)
+# a dense lookup up to this many keys: two int64 arrays, at most 64 MB (the default's: 9 MB)
+DENSE_KEYS_MAX = 1 << 22
 
 
 def key_ranges(ppf: PPFModel, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
