@@ -86,14 +86,14 @@ def refine_pose(
             d6, idx = tree.query(query, distance_upper_bound=bound)
             # the nearest in 6D counts if it lies within reach and its normal agrees
             rows = np.nonzero(np.isfinite(d6))[0]
-            q, p_rows = model.points[idx[rows]], p[rows]
-            rows = rows[np.linalg.norm(q - p_rows, axis=-1) < distance]
+            q = model.points[idx[rows]]
+            near = np.linalg.norm(q - p[rows], axis=-1) < distance
+            rows, q = rows[near], q[near]
             n = model.normals[idx[rows]]
             agree = (n * n_src[rows]).sum(-1) > cos_max
             if agree.sum() < 6:
                 break
-            rows, n = rows[agree], n[agree]
-            q = model.points[idx[rows]]
+            rows, q, n = rows[agree], q[agree], n[agree]
             src = p[rows]
             r = ((src - q) * n).sum(1)
             keep = np.argsort(np.abs(r))[: max(6, int(inlier_ratio * len(r)))]
