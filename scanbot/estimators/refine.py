@@ -28,6 +28,11 @@ NORMAL_WEIGHT_M = 0.02  # a normal 60 degrees off counts like 2 cm of distance
 RESEED_MIN_GAIN = 0.005  # fitness a near-symmetric turn must gain over the winner (the carton's: 0.019)
 DISTINCT_DEG = 5.0  # turned candidates closer than this (and DISTINCT_FRACTION) are one pose
 DISTINCT_FRACTION = 0.02
+# The model's 6D tree: ICP's queries of a wrong candidate lie ~15 mm off the surface in 6D (its
+# normals disagree), where a search visits many leaves; large leaves split at the sliding
+# midpoint answer the run's query mix a third faster than scipy's defaults (leafsize 16, median
+# splits, compacted), with the same nearest neighbours (scripts/bench_icp_tree.py)
+TREE_OPTIONS = {"leafsize": 64, "balanced_tree": False, "compact_nodes": False}
 
 
 def _tree(model: ModelCloud) -> cKDTree:
@@ -36,7 +41,7 @@ def _tree(model: ModelCloud) -> cKDTree:
     if entry is None or entry[0] is not model:
         entry = _TREES[id(model)] = (
             model,
-            cKDTree(np.hstack([model.points, NORMAL_WEIGHT_M * model.normals])),
+            cKDTree(np.hstack([model.points, NORMAL_WEIGHT_M * model.normals]), **TREE_OPTIONS),
         )
     return entry[1]
 

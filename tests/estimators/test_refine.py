@@ -120,3 +120,44 @@ def test_the_median_of_a_sorted_array_is_nps_bit_for_bit():
     for n in (1, 2, 3, 4, 7, 200, 201):
         x = np.sort(np.abs(rng.normal(size=n)) * 1e-3)
         assert median_of_sorted(x) == np.median(x)
+
+
+def test_the_tuned_model_tree_finds_the_neighbours_of_scipys_default_tree(tee):
+    """refine.TREE_OPTIONS shape the tree for speed only: near queries (the cloud at the start
+    pose), far ones (a half turn off: normals disagree) and random ones in the box, each within
+    a coarse and a fine bound, get the same neighbour, and the same answer to whether one lies
+    within the bound, as from scipy's default tree; ICP through either ends on the same pose."""
+    from scipy.spatial import cKDTree
+
+    from scanbot.estimators import refine
+    from scanbot.geometry.se3 import transform_points
+
+    info, obs, model = tee
+    data = np.hstack([model.points, refine.NORMAL_WEIGHT_M * model.normals])
+    tuned, default = refine._tree(model), cKDTree(data)
+    assert tuned.leafsize == refine.TREE_OPTIONS["leafsize"] != default.leafsize
+    rng = np.random.default_rng(5)
+    queries = []
+    for T in (T_START, T_START @ make_T(rpy_to_R([np.pi, 0.0, 0.0]), np.zeros(3))):
+        T_obj_base = np.linalg.inv(T)
+        p = transform_points(T_obj_base, obs.points_base)
+        n = obs.normals_base @ T_obj_base[:3, :3].T
+        queries.append(np.hstack([p, refine.NORMAL_WEIGHT_M * n]))
+    lo, hi = data.min(0) - 0.02, data.max(0) + 0.02
+    queries.append(rng.uniform(lo, hi, (2000, 6)))
+    d = info.diameter_m
+    for q in queries:
+        for bound in (0.15 * d, 0.02 * d):
+            (d_t, i_t), (d_d, i_d) = (
+                tuned.query(q, distance_upper_bound=bound),
+                default.query(q, distance_upper_bound=bound),
+            )
+            assert np.array_equal(i_t, i_d) and np.array_equal(np.isfinite(d_t), np.isfinite(d_d))
+            assert np.array_equal(d_t, d_d)  # the same distance computation in the leaves
+    T_tuned = _refine(obs.points_base, obs.normals_base, model)
+    refine._TREES[id(model)] = (model, default)
+    try:
+        T_default = _refine(obs.points_base, obs.normals_base, model)
+    finally:
+        refine._TREES.pop(id(model))
+    assert np.array_equal(T_tuned[0], T_default[0]) and T_tuned[1:] == T_default[1:]
