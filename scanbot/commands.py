@@ -180,7 +180,7 @@ def run(
         views.load = scan.load_frame
         estimation.submit_scan(scan)  # the rest: keyframe estimates, beside the reconstruction
         with timings.measure("reconstruction_s"):
-            result = _reconstruct(scenario, out_dir, scan, scan_dir, handeye, source, rlog)
+            result = _reconstruct(scenario, out_dir, scan, scan_dir, handeye, source, rlog, views=views)
         with timings.measure("estimation_s"):
             results = estimation.finish(scan, result, rlog=rlog)
         payload = results_payload(scenario, scan, result, results)
@@ -241,9 +241,18 @@ def reconstruction_in(
 
 
 def _reconstruct(
-    scenario: Scenario, out_dir: Path, scan, scan_dir: Path, handeye: dict, source: str, rlog: RerunLog | None
+    scenario: Scenario,
+    out_dir: Path,
+    scan,
+    scan_dir: Path,
+    handeye: dict,
+    source: str,
+    rlog: RerunLog | None,
+    *,
+    views: ViewSource | None = None,
 ) -> ReconstructionResult:
-    """The reconstruction of a scan with a calibration; reconstruction.ply/.json written."""
+    """The reconstruction of a scan with a calibration; reconstruction.ply/.json written.
+    ``views``: the run's views, whose keyframe segmentations it shares."""
     result = reconstruct_scan(
         scan,
         handeye,
@@ -252,6 +261,7 @@ def _reconstruct(
         reconstruction=scenario.reconstruction,
         handeye_source=source,
         rlog=rlog,
+        views=views,
     )
     if scan.has_robot and scan.meta.get("fingerprint") != scenario.scan_fingerprint():
         result.notes.insert(

@@ -130,22 +130,30 @@ def reconstruct(
     spec: ReconstructionSpec,
     segmentation: SegmentationSpec,
     on_step: Callable[[FrameStep, np.ndarray], None] | None = None,
+    segmented: Callable[[Frame], tuple | None] | None = None,
 ) -> Reconstruction:
     """Fuse the given frames (the keyframes). ``on_step(step, model_points)`` is called after
-    each merged frame (for Rerun). Raises ReconstructionError when no frame has object points."""
+    each merged frame (for Rerun). ``segmented(frame)``: the frame's ``frame_view`` computed
+    already (the estimators' views of the keyframes), not changed here. Raises
+    ReconstructionError when no frame has object points."""
     kin = ur5()
     model: o3d.geometry.PointCloud | None = None
     steps: list[FrameStep] = []
     skipped: list[str] = []
     for frame in frames:
         t0 = time.perf_counter()
-        view = frame_view(
-            frame, intr=intr, T_tool_cam=T_tool_cam, spec=spec, segmentation=segmentation, kin=kin
-        )
+        if segmented is None:
+            view = frame_view(
+                frame, intr=intr, T_tool_cam=T_tool_cam, spec=spec, segmentation=segmentation, kin=kin
+            )
+        else:
+            view = segmented(frame)
         if view is None:
             skipped.append(f"frame {frame.index}: empty segmentation, skipped")
             continue
         mask, T_base_cam, raw, cloud = view
+        if segmented is not None:
+            cloud = o3d.geometry.PointCloud(cloud)  # a copy: ICP moves it, the merge grows it
         correction = np.eye(4)
         rmse, iterations, weak = None, 0, 0
         if model is not None and spec.refine and len(cloud.points) >= 6:

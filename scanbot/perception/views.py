@@ -63,8 +63,14 @@ class View:
         """The colour segmentation of the object (after erosion), or None when empty."""
         return self._segmented[0]
 
+    def segmentation(self):
+        """segment_and_backproject's result for this view (mask, T_base_cam, raw points, the
+        filtered open3d cloud), or None: what the reconstruction fuses for the frame. Shared:
+        copy the cloud before changing it."""
+        return self._segmented[2]
+
     @cached_property
-    def _segmented(self) -> tuple[np.ndarray | None, ObjectCloud | None]:
+    def _segmented(self) -> tuple[np.ndarray | None, ObjectCloud | None, tuple | None]:
         seen = segment_and_backproject(
             self.rgb,
             self.depth_m,
@@ -74,10 +80,10 @@ class View:
             segmentation=self._segmentation,
         )
         if seen is None:
-            return None, None
+            return None, None, None
         pcd = seen[3]
         free = FreeSpace.of_images([self.depth_m], [self.T_base_cam], self.intrinsics.K)
-        return seen[0], ObjectCloud(np.asarray(pcd.points), np.asarray(pcd.normals), [self.index], free)
+        return seen[0], ObjectCloud(np.asarray(pcd.points), np.asarray(pcd.normals), [self.index], free), seen
 
 
 class ViewSource:
@@ -117,6 +123,16 @@ class ViewSource:
             load=scan.load_frame,
             loaded=loaded,
             **kwargs,
+        )
+
+    def same_views(self, *, intrinsics, T_tool_cam, segmentation, reconstruction) -> bool:
+        """Whether these views are what a reconstruction with these settings would segment."""
+        a = self._args
+        return (
+            a["intrinsics"] == intrinsics
+            and np.array_equal(a["T_tool_cam"], T_tool_cam)
+            and a["segmentation"] == segmentation
+            and a["reconstruction"] == reconstruction
         )
 
     def feed(self, frame: Frame) -> None:

@@ -21,7 +21,7 @@ from scanbot.models import get_model, load_mesh
 from scanbot.perception.freespace import FreeSpace
 from scanbot.perception.reconstruct import Reconstruction, reconstruct
 from scanbot.perception.segment import mask_iou
-from scanbot.perception.views import ObjectCloud
+from scanbot.perception.views import ObjectCloud, ViewSource
 from scanbot.sim.scan import Frame
 from scanbot.viz.rerun_log import RerunLog
 
@@ -64,10 +64,23 @@ def reconstruct_scan(
     reconstruction: ReconstructionSpec,
     handeye_source: str = "given",
     rlog: RerunLog | None = None,
+    views: ViewSource | None = None,
 ) -> ReconstructionResult:
     """Reconstruct the keyframes of a scan (on disk or in memory) with the given calibration;
-    writes nothing. The recording gets each keyframe's step."""
+    writes nothing. The recording gets each keyframe's step. ``views``: the estimators' views of
+    the scan, whose keyframe segmentations the reconstruction shares when they were made with
+    the same settings (each keyframe is segmented once)."""
     T_tool_cam = T_tool_cam_for_pipeline(calibration, handeye)
+    shared = views is not None and views.same_views(
+        intrinsics=scan.intrinsics,
+        T_tool_cam=T_tool_cam,
+        segmentation=segmentation,
+        reconstruction=reconstruction,
+    )
+
+    def segmented(frame: Frame):
+        return views.view(frame.index).segmentation()
+
     t0 = time.perf_counter()
     frames = {i: scan.load_frame(i) for i in scan.keyframes}
     load_s = time.perf_counter() - t0
@@ -79,6 +92,7 @@ def reconstruct_scan(
         spec=reconstruction,
         segmentation=segmentation,
         on_step=(lambda step, model: rlog.log_reconstruction_step(step, model)) if rlog else None,
+        segmented=segmented if shared else None,
     )
     reconstruct_s = time.perf_counter() - t0
     report = {

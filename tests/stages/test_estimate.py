@@ -144,3 +144,49 @@ def test_the_clouds_carry_the_depth_images_they_came_from(scanned):
     view = views.view(scan.keyframes[0])
     (T_cam_base,) = view.cloud.free_space.T_cam_base
     np.testing.assert_allclose(T_cam_base @ view.T_base_cam, np.eye(4), atol=1e-12)
+
+
+def test_the_reconstruction_shares_the_views_keyframe_segmentations_and_fuses_the_same_cloud():
+    """With the estimators' views (same settings), each keyframe is segmented once: the
+    reconstruction takes the views' segmentations, leaves them as they were (vibration makes ICP
+    move frames, so it moves its own copies), and fuses the cloud it fuses on its own, bit for
+    bit. Views made with another hand-eye transform are not used."""
+    from scanbot.perception.views import ViewSource
+
+    scenario = tiny_scenario(
+        camera=SMALL,
+        objects=[{"model": "pvc_tee", "rpy_deg": [0.0, 0.0, 25.0]}],
+        trajectory={"frames": 8, "keyframes": 4},
+        calibration={"use_truth": True},
+        encoders={"vibration_amplitude_m": 0.0015, "vibration_amplitude_deg": 0.2},
+    )
+    scan = capture_scan(scenario)
+    T = scan.meta["T_tool_cam_true"]
+
+    def views_at(T_tool_cam):
+        return ViewSource.of_scan(scan, T_tool_cam=T_tool_cam, segmentation=scenario.segmentation,
+                                  reconstruction=scenario.reconstruction)  # fmt: skip
+
+    def reconstruct_with(views):
+        return reconstruct_scan(scan, {"T_tool_cam": T, "T_tool_cam_true": T}, calibration=scenario.calibration,
+                                segmentation=scenario.segmentation, reconstruction=scenario.reconstruction,
+                                views=views)  # fmt: skip
+
+    alone = reconstruct_with(None)
+    assert any(s.icp_accepted for s in alone.reconstruction.steps)  # ICP moves a frame's cloud
+    views = views_at(alone.T_tool_cam)
+    shared = reconstruct_with(views)
+    assert np.array_equal(shared.reconstruction.points_base, alone.reconstruction.points_base)
+    assert np.array_equal(shared.reconstruction.normals_base, alone.reconstruction.normals_base)
+    fresh = views_at(alone.T_tool_cam)
+    for i in scan.keyframes:
+        assert "_segmented" in views.view(i).__dict__  # segmented by the reconstruction, kept
+        got, want = views.view(i).segmentation()[3], fresh.view(i).segmentation()[3]
+        assert np.array_equal(np.asarray(got.points), np.asarray(want.points))
+        assert np.array_equal(views.view(i).cloud.normals_base, fresh.view(i).cloud.normals_base)
+    other = np.asarray(alone.T_tool_cam).copy()
+    other[0, 3] += 0.001
+    elsewhere = views_at(other)
+    again = reconstruct_with(elsewhere)
+    assert np.array_equal(again.reconstruction.points_base, alone.reconstruction.points_base)
+    assert not any("_segmented" in elsewhere.view(i).__dict__ for i in scan.keyframes)
