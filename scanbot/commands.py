@@ -21,8 +21,9 @@ from scanbot.scan_io import ScanRecord, load_scan
 from scanbot.sim.scan import keyframe_indices
 from scanbot.sim.world import intrinsics_of
 from scanbot.stages.calibrate import ensure_handeye, run_calibration
-from scanbot.stages.estimate import Estimation, EstimationSetup, estimation_pool, results_payload
+from scanbot.stages.estimate import Estimation, EstimationSetup, estimation_pool
 from scanbot.stages.reconstruct import ReconstructionResult, reconstruct_scan
+from scanbot.stages.results import results_payload
 from scanbot.stages.scan import ScanSummary, record_scan
 from scanbot.timing import Timings
 from scanbot.viz.blueprint import run_blueprint, scan_blueprint
@@ -126,8 +127,9 @@ def run(
     command again into the same ``out_dir`` reuses what still matches and replaces the rest.
     With ``scan_dir`` (a scanbot scan or a BOP scene, ``obj_id`` its target) nothing is scanned.
 
-    The stages overlap where their data allow it: each frame's image estimates (LINE-2D) run
-    while the next frames render, and the keyframes' estimates beside the reconstruction."""
+    The stages overlap where their data allow it: each frame's estimates run while the next
+    frames render (the point-cloud estimators in the estimation's worker process), and the
+    fusions beside the reconstruction."""
     if estimators is not None:
         parse_estimator_list(",".join(estimators))  # unknown names fail before any work
     out_dir = Path(out_dir)
@@ -168,9 +170,9 @@ def run(
             timings=timings,
         )
 
-        def on_frame(frame) -> None:  # image estimates of this frame while the next one renders
+        def on_frame(frame) -> None:  # estimates on this frame while the next ones render
             views.feed(frame)
-            estimation.submit_view(frame.index, is_keyframe=frame.is_keyframe, kinds=("frames",))
+            estimation.submit_view(frame.index, is_keyframe=frame.is_keyframe, frame=frame)
 
         with timings.measure("scan_s"):
             scan_dir, scan, notes = _scan(
@@ -178,7 +180,8 @@ def run(
                 shown_T_tool_cam=T_tool_cam, given=given,
             )  # fmt: skip
         views.load = scan.load_frame
-        estimation.submit_scan(scan)  # the rest: keyframe estimates, beside the reconstruction
+        estimation.submit_scan(scan)  # what the scan did not feed (a scan given)
+        estimation.submit_fusion(scan)  # each estimator's fusions, beside the reconstruction
         with timings.measure("reconstruction_s"):
             result = _reconstruct(scenario, out_dir, scan, scan_dir, handeye, source, rlog, views=views)
         with timings.measure("estimation_s"):

@@ -135,6 +135,7 @@ INVALID: dict[str, list] = {
     "estimation.candidates_per_view": [0],
     "estimation.model_spacing_m": [0.0],
     "estimation.workers": [0, 1000],
+    "estimation.processes": [-1, 2],
     "fusion.ransac.translation_threshold_m": [0.0, -0.01],
     "fusion.ransac.rotation_threshold_deg": [0.0, 181.0],
     "fusion.ransac.min_inliers": [0],

@@ -103,6 +103,9 @@ class EstimationSpec:
     candidates_per_view: int = param(3, at_least(1))  # per-view estimates handed to fusion
     model_spacing_m: float = param(0.0015, positive)  # model surface samples for ICP and PPF
     workers: int = param(2, within(1, 64))  # estimators run side by side on this many threads
+    # 1: the point-cloud estimators and the fusions run in a worker process beside the threads
+    # (they hold the GIL, so threads cannot run two of them at once); 0: on the threads too
+    processes: int = param(1, within(0, 1))
 
     def check(self) -> None:
         for key, names, known in (

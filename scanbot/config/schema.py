@@ -104,10 +104,15 @@ class SpecTable(Mapping):
         return self._entries[name]
 
     def __getattr__(self, name: str) -> Any:
+        if name.startswith("__"):  # not an entry (pickle asks for __setstate__ and the like)
+            raise AttributeError(name)
         try:
             return self._entries[name]
         except KeyError:
             raise AttributeError(name) from None
+
+    def __reduce__(self):  # to the estimation's worker process
+        return (type(self), (self._entries,))
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise dataclasses.FrozenInstanceError(name)

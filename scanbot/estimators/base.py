@@ -102,6 +102,9 @@ class Estimator(abc.ABC):
     views: ClassVar[str] = "keyframes"  # the frames it estimates on: "keyframes" or "frames"
     multi_view: ClassVar[str] = "reconstruction"  # or the fusion strategy giving its multi-view estimate
     min_points: ClassVar[int] = 50
+    # its work holds the GIL (numpy on small arrays): with estimation.processes it runs in the
+    # estimation's worker process (scanbot.stages.estimate_worker), not on a thread
+    gil_bound: ClassVar[bool] = True
 
     def __init__(self, spec, *, model: ModelCloud, context: EstimatorContext) -> None:
         self.spec = spec

@@ -86,6 +86,7 @@ class Line2DEstimator(Estimator):
     spec_class = Line2DSpec
     views = "frames"
     multi_view = "ransac"
+    gil_bound = False  # OpenCV's matcher, which releases the GIL, is nearly all of its time
 
     def __init__(self, spec: Line2DSpec, *, model, context) -> None:
         super().__init__(spec, model=model, context=context)

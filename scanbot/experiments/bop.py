@@ -33,8 +33,7 @@ from scanbot.config import scenario_from_dict
 from scanbot.experiments.plan import Sweep, plan_tasks, safe_label, trial_path
 from scanbot.io import atomic_path, claim_dir, read_json, write_json
 from scanbot.models import get_model
-from scanbot.stages.estimate import reference_frame
-from scanbot.stages.results import NO_ERRORS
+from scanbot.stages.results import NO_ERRORS, reference_frame
 from scanbot.stages.scan import capture_scan
 
 ENTRIES = ("models", "camera.json", "test", "test_targets_bop19.json", "export.json")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from scanbot.config import scenario_from_dict
+from scanbot.config import scenario_from_dict, with_setting
 from scanbot.errors import ScanbotError
 from scanbot.experiments.plan import trial_path
 from scanbot.io import write_json
@@ -42,6 +42,8 @@ def run_trial(task: dict) -> dict:
     t0 = time.perf_counter()
     try:
         scenario = scenario_from_dict(task["scenario"], source=task["label"])
+        if "estimation_processes" in task:
+            scenario = with_setting(scenario, "estimation.processes", task["estimation_processes"])
         scan = capture_scan(scenario)
         rec = reconstruct_scan(
             scan,
@@ -99,8 +101,12 @@ def _task_id(task: dict) -> dict:
 def run_tasks(
     tasks: list[dict], out_dir: Path, *, workers: int, executor: str, progress: bool = True
 ) -> list[dict]:
-    """Run the tasks whose result file is missing; write each result when it arrives."""
+    """Run the tasks whose result file is missing; write each result when it arrives. Trials
+    that run side by side (in processes of their own) start no estimation worker process: the
+    cores are busy already, and each would pay its start-up."""
     todo = [t for t in tasks if not trial_path(out_dir, t).is_file()]
+    if executor == "ray" or workers > 1:
+        todo = [{**t, "estimation_processes": 0} for t in todo]
     bar = tqdm(
         total=len(tasks), initial=len(tasks) - len(todo), desc="trials", unit="trial", disable=not progress
     )

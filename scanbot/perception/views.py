@@ -135,6 +135,23 @@ class ViewSource:
             and a["reconstruction"] == reconstruction
         )
 
+    def settings(self) -> dict:
+        """What another ViewSource needs to build the same views from the same frames (fed)."""
+        return {**self._args, "keep": set(self._keep)}
+
+    def keeps(self, index: int) -> bool:
+        return index in self._keep
+
+    def frame(self, index: int) -> Frame:
+        """The frame of view ``index``, fed or loaded (a fed frame stays fed)."""
+        with self._lock:
+            frame = self._fed.get(index)
+        if frame is None:
+            if self.load is None:
+                raise KeyError(f"frame {index} was neither fed nor can be loaded")
+            frame = self.load(index)
+        return frame
+
     def feed(self, frame: Frame) -> None:
         """A frame captured just now, before its scan exists as a whole."""
         with self._lock:

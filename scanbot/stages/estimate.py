@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,8 +21,11 @@ from scanbot.estimators import Estimate, EstimatorContext, get_estimator_class, 
 from scanbot.fusion import STRATEGIES, FusionResult, ViewEstimates
 from scanbot.models import get_model, load_mesh
 from scanbot.perception.views import ViewSource
+from scanbot.sim.scan import Frame
+from scanbot.stages import estimate_worker
+from scanbot.stages.estimate_pool import Workers, estimation_pool, worker_died
 from scanbot.stages.reconstruct import ReconstructionResult
-from scanbot.stages.results import RESULTS_FORMAT, Truth, coarse_errors, entry
+from scanbot.stages.results import Truth, coarse_errors, entry, reference_frame
 from scanbot.timing import Timings
 from scanbot.viz.rerun_log import RerunLog
 from scanbot.viz.run_log import log_estimation
@@ -54,14 +58,16 @@ class EstimationSetup:
 
 class Estimation:
     """One estimation: the estimators, built once; their per-view estimates, submitted as the
-    views become available (while the scan is still capturing, or all at once); then every
-    estimator's single, multi and fusion entries (``finish``).
+    views become available (while the scan is still capturing, or all at once); each estimator's
+    fusion strategies, submitted as soon as its per-view estimates are in (``submit_fusion``);
+    then every estimator's single, multi and fusion entries (``finish``).
 
     The work is a set of independent tasks (each estimator on each of its views; each multi-view
-    estimate and each fusion) run on ``pool`` (``estimation.workers`` threads: numpy, cKDTree
-    and OpenCV release the GIL, so both cores work). Every task is a pure function of its
-    inputs, and the results are collected in a fixed order: the same as a sequential run, bit
-    for bit.
+    estimate and each fusion) run by ``pool`` (``Workers``): the image estimators on
+    ``estimation.workers`` threads (OpenCV releases the GIL, so both cores work), and with
+    ``estimation.processes`` the GIL-bound ones (the point-cloud estimators and the fusions) in
+    a worker process. Every task is a pure function of its inputs, and the results are collected
+    in a fixed order: the same as a sequential run, bit for bit.
     """
 
     def __init__(
@@ -72,7 +78,7 @@ class Estimation:
         models_dir=None,
         intrinsics,
         views: ViewSource,
-        pool,
+        pool: Workers,
         names: list[str] | None = None,
         fusion: list[str] | None = None,
         progress: bool = False,
@@ -93,16 +99,45 @@ class Estimation:
                 n: get_estimator_class(n)(setup.estimators[n], model=self.model, context=context)
                 for n in self.names
             }
+        strategies = [*self.fusion, *(e.multi_view for e in self.estimators.values())]
+        pool.start_process(
+            {n: type(e) for n, e in self.estimators.items() if e.gil_bound},
+            [STRATEGIES[s] for s in dict.fromkeys(strategies) if s in STRATEGIES],
+            setup,
+            model_name=model_name, models_dir=models_dir, intrinsics=intrinsics, view_args=views.settings(),
+        )  # fmt: skip
+        self.remote = {n for n, e in self.estimators.items() if e.gil_bound and pool.process is not None}
         self._jobs: dict[str, dict[int, Future]] = {n: {} for n in self.names}
+        self._sent: set[int] = set()  # kept frames the worker process holds already
+        self._truth: Truth | None = None
+        self._fusion: Future | None = None  # -> {name: (its per-view results, its fusion jobs)}
 
     def submit_view(
-        self, index: int, *, is_keyframe: bool, kinds: tuple[str, ...] = ("frames", "keyframes")
+        self,
+        index: int,
+        *,
+        is_keyframe: bool,
+        kinds: tuple[str, ...] = ("frames", "keyframes"),
+        frame: Frame | None = None,
     ) -> None:
-        """Estimate on view ``index`` with every estimator of the given kinds that looks at it."""
+        """Estimate on view ``index`` (its ``frame``, else the view source's) with every
+        estimator of the given kinds that looks at it."""
         for name, estimator in self.estimators.items():
             if estimator.views in kinds and (estimator.views == "frames" or is_keyframe):
-                if index not in self._jobs[name]:
-                    self._jobs[name][index] = self.pool.submit(self._view_task, estimator, index)
+                if index in self._jobs[name]:
+                    continue
+                if name not in self.remote:
+                    job = self.pool.threads.submit(self._view_task, estimator, index)
+                else:  # the frame crosses to the worker process once if it keeps it
+                    send = None
+                    if index not in self._sent or not self.views.keeps(index):
+                        send = frame if frame is not None else self.views.frame(index)
+                        self._sent.add(index)
+                    job = self.pool.submit_gil_bound(
+                        (estimate_worker.estimate_view, name, index, send),
+                        (self._view_task, estimator, index),
+                    )
+                self._jobs[name][index] = job
 
     def submit_scan(self, scan, *, kinds: tuple[str, ...] = ("frames", "keyframes")) -> None:
         """Every view of a whole scan; image estimators first (short tasks that release the GIL)."""
@@ -116,26 +151,62 @@ class Estimation:
         view = self.views.view(index)
         return estimator.estimate_view(view), view.time_s, view.T_base_cam
 
+    def submit_fusion(self, scan) -> None:
+        """Each estimator's fusion strategies, submitted from a thread of their own as soon as
+        its per-view estimates are in, so that they run while the reconstruction does; call
+        after every view is submitted."""
+        if self._fusion is None:
+            self._truth = Truth.of(scan, self.model, reference_frame(scan, self.setup.estimation))
+            submitter = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fusion-submit")
+            self._fusion = submitter.submit(self._submit_fusions)
+            submitter.shutdown(wait=False)  # its one task runs on; nothing else is submitted
+
+    def _submit_fusions(self) -> dict:
+        out = {}
+        submit = self.pool.submit_gil_bound
+        for name in self.names:
+            jobs = self._jobs[name]
+            seen = {i: jobs[i].result() for i in sorted(jobs)}
+            out[name] = (
+                seen,
+                _submit_fusion(self.estimators[name], seen, self.setup, self._truth, self.fusion, submit),
+            )
+        return out
+
     def finish(self, scan, rec: ReconstructionResult, *, rlog: RerunLog | None = None) -> dict:
         """Wait for the per-view estimates, then every estimator's entries (results.json's
         ``estimators``)."""
-        truth = Truth.of(scan, self.model, reference_frame(scan, self.setup.estimation))
-        with self.timings.measure("views_s"):
-            seen = {}
-            total = sum(len(j) for j in self._jobs.values())
-            with tqdm(total=total, desc="estimate", unit="view", disable=not self.progress) as bar:
-                for name, jobs in self._jobs.items():
-                    seen[name] = {i: jobs[i].result() for i in sorted(jobs)}
-                    bar.update(len(jobs))
+        self.submit_fusion(scan)
+        truth = self._truth
+        try:
+            with self.timings.measure("views_s"):
+                total = sum(len(j) for j in self._jobs.values())
+                with tqdm(total=total, desc="estimate", unit="view", disable=not self.progress) as bar:
+                    prepared = self._fusion.result()
+                    bar.update(total)
+                seen = {n: prepared[n][0] for n in self.names}
+                for name in self.names:
                     self.timings[f"{name}_view_s_sum"] = sum(e.time_s for e, _, _ in seen[name].values())
-        with self.timings.measure("multi_and_fusion_s"):
-            pending = {
-                n: _submit_entries(
-                    self.estimators[n], seen[n], self.views, rec, self.setup, truth, self.fusion, self.pool
-                )
-                for n in self.names
-            }
-            collected = {n: collect() for n, collect in pending.items()}
+            with self.timings.measure("multi_and_fusion_s"):
+                pending = {
+                    n: _submit_entries(
+                        self.estimators[n],
+                        seen[n],
+                        prepared[n][1],
+                        self.views,
+                        rec,
+                        truth,
+                        self.setup,
+                        self.fusion,
+                        self.pool,
+                        remote=n in self.remote,
+                    )  # fmt: skip
+                    for n in self.names
+                }
+                self.pool.help()  # the main process is free now: it takes over queued tasks
+                collected = {n: collect() for n, collect in pending.items()}
+        except BrokenProcessPool as exc:
+            raise worker_died(exc) from exc
         results = {n: entries for n, (entries, _) in collected.items()}
         if rlog:
             with self.timings.measure("recording_s"):
@@ -150,14 +221,6 @@ class Estimation:
                     estimator_views={n: e.views for n, e in self.estimators.items()},
                 )
         return results
-
-
-def estimation_pool(setup: EstimationSetup):
-    """The executor of an estimation: ``estimation.workers`` threads, or inline for one."""
-    workers = setup.estimation.workers
-    return (
-        ThreadPoolExecutor(max_workers=workers, thread_name_prefix="estimate") if workers > 1 else _Inline()
-    )
 
 
 def estimate_all(
@@ -198,37 +261,10 @@ def estimate_all(
         return estimation.finish(scan, rec, rlog=rlog)
 
 
-class _Inline:
-    """An executor that runs each task at once, on the calling thread (estimation.workers = 1)."""
-
-    def submit(self, fn, *args, **kwargs) -> Future:
-        future: Future = Future()
-        future.set_result(fn(*args, **kwargs))
-        return future
-
-    def __enter__(self) -> _Inline:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        return None
-
-
-def _submit_entries(
-    estimator,
-    seen: dict[int, tuple[Estimate, float, np.ndarray]],
-    views: ViewSource,
-    rec: ReconstructionResult,
-    setup: EstimationSetup,
-    truth: Truth,
-    fusion: list[str],
-    pool,
-):
-    """Submit one estimator's single, multi and fusion entries; returns the function that
-    collects them, {"single", "multi", "fusion": {strategy: entry}}, with what the recording
-    shows of them (the per-view estimates handed to fusion, each strategy's result). ``seen``:
-    its per-view estimates with each view's time and believed camera pose, in frame order."""
-    per_view = {i: est for i, (est, _, _) in seen.items()}
-    indices = list(per_view)
+def _submit_fusion(estimator, seen, setup: EstimationSetup, truth: Truth, fusion: list[str], submit) -> dict:
+    """One estimator's fusion jobs by ``submit``: each strategy of ``fusion`` and its multi-view
+    strategy, over its per-view estimates ``seen`` (frame order), each as (entry, FusionResult).
+    Returns {"views": the ViewEstimates handed over, "jobs": {strategy: job}}."""
     top = setup.estimation.candidates_per_view
     view_estimates = [
         ViewEstimates(
@@ -239,8 +275,39 @@ def _submit_entries(
     # the same views with every candidate as it was before ICP: each strategy runs on them too,
     # for the entry's coarse errors (no ICP anywhere: the fusion's own pose is its coarse one)
     coarse_views = None
-    if any(est.coarse for est in per_view.values()):
-        coarse_views = [_before_icp(v, per_view[v.index], top) for v in view_estimates]
+    if any(est.coarse for est, _, _ in seen.values()):
+        coarse_views = [_before_icp(v, seen[v.index][0], top) for v in view_estimates]
+    strategies = list(
+        dict.fromkeys([*fusion, *([estimator.multi_view] if estimator.multi_view in STRATEGIES else [])])
+    )
+    jobs = {}
+    for s in strategies:
+        task = (fuse_traced, s, view_estimates, setup, truth, coarse_views)
+        jobs[s] = submit(task, task)
+    return {"views": view_estimates, "jobs": jobs}
+
+
+def _submit_entries(
+    estimator,
+    seen: dict[int, tuple[Estimate, float, np.ndarray]],
+    fused_jobs: dict,
+    views: ViewSource,
+    rec: ReconstructionResult,
+    truth: Truth,
+    setup: EstimationSetup,
+    fusion: list[str],
+    pool: Workers,
+    *,
+    remote: bool,
+):
+    """Submit one estimator's single and multi entries; returns the function that collects
+    them with its fusion entries (``fused_jobs``, from _submit_fusion), {"single", "multi",
+    "fusion": {strategy: entry}} (the strategies of ``fusion``), with what the recording shows of them (the per-view estimates
+    handed to fusion, each strategy's result). ``seen``: its per-view estimates with each
+    view's time and believed camera pose, in frame order; ``remote``: it runs in the worker
+    process."""
+    per_view = {i: est for i, (est, _, _) in seen.items()}
+    indices = list(per_view)
     single_index = setup.estimation.single_frame
     if single_index is None:
         single_index = indices[len(indices) // 2]
@@ -251,26 +318,22 @@ def _submit_entries(
         points = 0 if cloud is None else len(cloud.points_base)
         return entry(est, truth, frames=[single_index], points=points, camera_frame=single_index)
 
-    def multi_entry() -> dict:
-        cloud = rec.cloud
-        return entry(
-            estimator.estimate_cloud(cloud), truth, frames=cloud.frames, points=len(cloud.points_base)
+    cloud = rec.cloud
+    single_job = pool.threads.submit(single_entry)
+    multi_job = None
+    if estimator.multi_view == "reconstruction":
+        local = (estimator.estimate_cloud, cloud)
+        multi_job = (
+            pool.submit_gil_bound((estimate_worker.estimate_cloud, estimator.name, cloud), local)
+            if remote
+            else pool.threads.submit(*local)
         )
 
-    strategies = list(
-        dict.fromkeys([*fusion, *([estimator.multi_view] if estimator.multi_view in STRATEGIES else [])])
-    )
-    single_job = pool.submit(single_entry)
-    multi_job = pool.submit(multi_entry) if estimator.multi_view == "reconstruction" else None
-    fusion_jobs = {
-        s: pool.submit(fuse_traced, s, view_estimates, setup, truth, coarse_views) for s in strategies
-    }
-
     def collect() -> tuple[dict, dict]:
-        traced = {s: job.result() for s, job in fusion_jobs.items()}
+        traced = {s: job.result() for s, job in fused_jobs["jobs"].items()}
         fused = {s: e for s, (e, _) in traced.items()}
         if multi_job is not None:
-            multi = multi_job.result()
+            multi = entry(multi_job.result(), truth, frames=cloud.frames, points=len(cloud.points_base))
         else:  # the strategy's entry, with what it took: every view's estimate and the fusion
             multi = dict(fused[estimator.multi_view])
             multi["frames"] = list(multi["details"].get("frames", []))
@@ -279,7 +342,7 @@ def _submit_entries(
         out = {"single": {**single_job.result(), **extras}, "multi": {**multi, **extras}}
         if fusion:
             out["fusion"] = {s: fused[s] for s in fusion}
-        return out, {"views": view_estimates, "fusion": {s: r for s, (_, r) in traced.items()}}
+        return out, {"views": fused_jobs["views"], "fusion": {s: r for s, (_, r) in traced.items()}}
 
     return collect
 
@@ -330,28 +393,3 @@ def fuse_traced(
     out["views"] = len(views)
     out["views_with_estimates"] = sum(1 for v in views if v.candidates)
     return out, result
-
-
-def reference_frame(scan, estimation: EstimationSpec) -> int:
-    """The single-view keyframe: ``estimation.single_frame``, else the middle keyframe."""
-    keyframes = scan.keyframes
-    single = estimation.single_frame
-    return keyframes[len(keyframes) // 2] if single is None else single
-
-
-def results_payload(scenario: Scenario, scan, rec: ReconstructionResult, estimators: dict) -> dict:
-    """results.json: the run's identity, the reconstruction's figures and every estimate."""
-    return {
-        "format": RESULTS_FORMAT,
-        "scenario": scenario.name,
-        "seed": scenario.seed,
-        "object": scan.target["model"],
-        "image_width": scan.intrinsics.width,
-        "single_frame": reference_frame(scan, scenario.estimation),
-        "reconstruction": {
-            k: rec.report[k]
-            for k in ("points", "mean_surface_distance_mm", "p95_surface_distance_mm", "completeness_2mm")
-        },
-        "handeye": rec.report["handeye"],
-        "estimators": estimators,
-    }

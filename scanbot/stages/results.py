@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scanbot.config import EstimationSpec, Scenario
 from scanbot.estimators import Estimate, ModelCloud
 from scanbot.evaluation.metrics import pose_errors, symmetric_rt_errors
 from scanbot.geometry.se3 import inv_T
@@ -117,3 +118,29 @@ def results_table(payload: dict) -> str:
 
 def _number(value: float | None, width: int) -> str:
     return f"{'-':>{width}}" if value is None else f"{value:>{width}.3f}"
+
+
+def reference_frame(scan, estimation: EstimationSpec) -> int:
+    """The single-view keyframe: ``estimation.single_frame``, else the middle keyframe."""
+    keyframes = scan.keyframes
+    single = estimation.single_frame
+    return keyframes[len(keyframes) // 2] if single is None else single
+
+
+def results_payload(scenario: Scenario, scan, rec, estimators: dict) -> dict:
+    """results.json: the run's identity, the reconstruction's figures (``rec``, a
+    ReconstructionResult) and every estimate."""
+    return {
+        "format": RESULTS_FORMAT,
+        "scenario": scenario.name,
+        "seed": scenario.seed,
+        "object": scan.target["model"],
+        "image_width": scan.intrinsics.width,
+        "single_frame": reference_frame(scan, scenario.estimation),
+        "reconstruction": {
+            k: rec.report[k]
+            for k in ("points", "mean_surface_distance_mm", "p95_surface_distance_mm", "completeness_2mm")
+        },
+        "handeye": rec.report["handeye"],
+        "estimators": estimators,
+    }

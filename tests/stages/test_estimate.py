@@ -97,13 +97,56 @@ def test_single_view_is_one_of_the_per_view_estimates(scanned):
     assert np.isfinite(results["pca"]["multi"]["rot_err_deg"])
 
 
-def test_two_workers_give_the_sequential_results_bit_for_bit(scanned):
+def test_threads_and_the_worker_process_give_the_sequential_results_bit_for_bit(scanned):
+    """Every estimator, single and multi view, and every fusion: inline, on two threads, and with
+    the GIL-bound ones in the worker process (which the main process helps at the end)."""
     from scripts.diff_results import differences
 
     scenario, scan, rec = scanned
-    sequential = estimate_all(scan, rec, EstimationSetup.of(with_setting(scenario, "estimation.workers", 1)))
-    parallel = estimate_all(scan, rec, EstimationSetup.of(with_setting(scenario, "estimation.workers", 2)))
-    assert differences(sequential, parallel) == []
+
+    def run(workers, processes):
+        s = with_setting(
+            with_setting(scenario, "estimation.workers", workers), "estimation.processes", processes
+        )
+        return estimate_all(scan, rec, EstimationSetup.of(s))
+
+    sequential = run(1, 0)
+    assert set(sequential) == {"pca", "ppf", "line2d"} and all("fusion" in e for e in sequential.values())
+    assert differences(sequential, run(2, 0)) == []
+    assert differences(sequential, run(2, 1)) == []
+    assert differences(sequential, run(1, 1)) == []
+
+
+def test_a_worker_process_that_dies_is_reported_with_the_way_around_it(scanned, tmp_path):
+    import importlib
+
+    from scanbot.config import ESTIMATOR_SPECS
+    from scanbot.errors import ScanbotError
+    from scanbot.estimators import ESTIMATORS
+
+    scenario, scan, rec = scanned
+    crashing = importlib.import_module("tests.plugins.crashing")
+    if "crashing" not in ESTIMATORS:  # imported by an earlier run of this test, then unregistered
+        register(crashing.CrashingEstimator)
+    try:
+        scenario = with_setting(scenario, "estimation.estimators", ["crashing"])
+        scenario = with_setting(scenario, "estimation.fusion", [])
+        with pytest.raises(ScanbotError, match=r"worker process ended unexpectedly.*estimation.processes: 0"):
+            estimate_all(scan, rec, EstimationSetup.of(scenario))
+        alone = estimate_all(scan, rec, EstimationSetup.of(with_setting(scenario, "estimation.processes", 0)))
+        assert alone["crashing"]["multi"]["no_estimate_reason"] == "estimated in the main process"
+        # in a run it dies on the first keyframe, while the scan is capturing: the same error,
+        # and no results.json (the scan, complete, stays for the next run to reuse)
+        from scanbot.commands import run
+
+        out = tmp_path / "run"
+        with pytest.raises(ScanbotError, match=r"worker process ended unexpectedly.*estimation.processes: 0"):
+            run(with_setting(scenario, "calibration.use_truth", True), out, progress=False)
+        assert not (out / "results.json").exists()
+        assert not [p for p in out.rglob("*") if ".partial" in p.name]
+    finally:
+        for table in (ESTIMATORS, ESTIMATOR_SPECS):
+            table.pop("crashing", None)
 
 
 def test_the_frames_a_scan_hands_out_while_capturing_are_those_it_reads_back(tmp_path):

@@ -1,0 +1,128 @@
+"""Where the estimation stage's tasks run (``Workers``): the image estimators on
+``estimation.workers`` threads (or inline for one), and with ``estimation.processes`` the
+GIL-bound tasks (the point-cloud estimators and the fusions) in a worker process
+(scanbot.stages.estimate_worker), which the main process helps with once it is free.
+
+Why a process: those tasks are numpy on small arrays and hold the GIL nearly all the time; two of
+them on two threads take as long as one after the other (PCA on the tee's reconstruction: 0.21 s
+alone, 0.42 s each when two run on two threads, 0.22 s each in two processes). With the worker
+process the whole default run takes 14.3 s instead of 15.9 s (scripts/bench_run.py, interleaved
+runs), the same results bit for bit.
+"""
+
+from __future__ import annotations
+
+import threading
+from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+
+from scanbot.errors import ScanbotError
+from scanbot.stages import estimate_worker
+
+
+class Workers:
+    """Where an estimation's tasks run: ``threads`` (``estimation.workers`` threads, or inline
+    for one) and, with ``estimation.processes``, ``process``: the worker process of the GIL-bound
+    tasks, started by the Estimation that uses it (which knows the model). Leaving the with-block
+    waits for both; leaving it by an exception cancels what has not started."""
+
+    def __init__(self, setup) -> None:
+        workers = setup.estimation.workers
+        self.threads = (
+            ThreadPoolExecutor(max_workers=workers, thread_name_prefix="estimate")
+            if workers > 1
+            else _Inline()
+        )
+        self.processes = setup.estimation.processes
+        self.process: ProcessPoolExecutor | None = None
+        self._queued: list[_GilBoundJob] = []  # in submission order
+        self._lock = threading.Lock()
+
+    def start_process(self, estimator_classes: dict, strategy_classes: list, setup, **kwargs) -> None:
+        """Start the worker process (with ``estimation.processes``, once) for these estimators
+        and strategies (arguments of scanbot.stages.estimate_worker.start)."""
+        if self.processes and self.process is None:
+            self.process = estimate_worker.start(estimator_classes, strategy_classes, setup, **kwargs)
+
+    def submit_gil_bound(self, remote: tuple, local: tuple):
+        """A GIL-bound task: ``remote`` (function, *args) in the worker process, or, without one,
+        ``local`` on the threads; both give the same result. While queued in the worker process
+        it can still be taken over by ``help``."""
+        if self.process is None:
+            return self.threads.submit(*local)
+        try:
+            job = _GilBoundJob(self.process.submit(*remote), local)
+        except BrokenProcessPool as exc:
+            raise worker_died(exc) from exc
+        with self._lock:
+            self._queued.append(job)
+        return job
+
+    def help(self) -> None:
+        """Run queued worker-process tasks on this thread, the last submitted first, until the
+        worker process has started all that are left (so a view job is never taken from under a
+        later one that needs the frame it carries)."""
+        while True:
+            with self._lock:
+                job = self._queued.pop() if self._queued else None
+            if job is None or not job.take_over():
+                return
+
+    def __enter__(self) -> Workers:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        cancel = exc_type is not None
+        self.threads.shutdown(wait=True, cancel_futures=cancel)
+        if self.process is not None:
+            self.process.shutdown(wait=True, cancel_futures=cancel)
+
+
+def worker_died(exc: BaseException) -> ScanbotError:
+    return ScanbotError(
+        f"the estimation's worker process ended unexpectedly ({exc}); to run every estimator in "
+        "this process, set estimation.processes: 0"
+    )
+
+
+def estimation_pool(setup) -> Workers:
+    """The executors of an estimation (``Workers``)."""
+    return Workers(setup)
+
+
+class _GilBoundJob:
+    """A task queued in the worker process, which the main process may take over while it has not
+    started there (``take_over`` runs it here). ``result`` as a Future's."""
+
+    def __init__(self, remote: Future, local: tuple) -> None:
+        self._remote = remote
+        self._local = local
+        self._here: Future | None = None
+
+    def take_over(self) -> bool:
+        if not self._remote.cancel():
+            return False
+        self._here = Future()
+        try:
+            self._here.set_result(self._local[0](*self._local[1:]))
+        except Exception as exc:  # noqa: BLE001 - kept for result(), as a Future keeps it
+            self._here.set_exception(exc)
+        return True
+
+    def result(self):
+        return (self._here or self._remote).result()
+
+    def done(self) -> bool:
+        return self._here is not None or self._remote.done()
+
+
+class _Inline:
+    """An executor that runs each task at once, on the calling thread (estimation.workers = 1)."""
+
+    def submit(self, fn, *args, **kwargs) -> Future:
+        future: Future = Future()
+        future.set_result(fn(*args, **kwargs))
+        return future
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        return None
