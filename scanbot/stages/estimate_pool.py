@@ -6,8 +6,8 @@ GIL-bound tasks (the point-cloud estimators and the fusions) in a worker process
 Why a process: those tasks are numpy on small arrays and hold the GIL nearly all the time; two of
 them on two threads take as long as one after the other (PCA on the tee's reconstruction: 0.21 s
 alone, 0.42 s each when two run on two threads, 0.22 s each in two processes). With the worker
-process the whole default run takes 14.3 s instead of 15.9 s (scripts/bench_run.py, interleaved
-runs), the same results bit for bit.
+process the whole default run took 14.3 s instead of 15.9 s (medians of four runs each, taken in
+turn), the same results bit for bit.
 """
 
 from __future__ import annotations
