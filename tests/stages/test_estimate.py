@@ -233,3 +233,26 @@ def test_the_reconstruction_shares_the_views_keyframe_segmentations_and_fuses_th
     again = reconstruct_with(elsewhere)
     assert np.array_equal(again.reconstruction.points_base, alone.reconstruction.points_base)
     assert not any("_segmented" in elsewhere.view(i).__dict__ for i in scan.keyframes)
+
+
+def test_a_broken_worker_process_refuses_new_tasks_naming_the_way_around_it(scanned):
+    """Once the worker process is gone, the task it had fails, and every later submission (the
+    scan's next keyframe, say) is refused with the error that names estimation.processes: 0."""
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+    from multiprocessing import get_context
+
+    from scanbot.errors import ScanbotError
+    from scanbot.stages.estimate_pool import Workers
+
+    scenario, _, _ = scanned
+    with Workers(EstimationSetup.of(scenario)) as pool:
+        pool.process = ProcessPoolExecutor(
+            1, mp_context=get_context("spawn"), initializer=os._exit, initargs=(3,)
+        )
+        first = pool.submit_gil_bound((abs, -1), (abs, -1))
+        with pytest.raises(BrokenProcessPool):
+            first.result()
+        with pytest.raises(ScanbotError, match=r"worker process ended unexpectedly.*estimation.processes: 0"):
+            pool.submit_gil_bound((abs, -2), (abs, -2))
