@@ -146,11 +146,12 @@ class ViewSource:
         """The frame of view ``index``, fed or loaded (a fed frame stays fed)."""
         with self._lock:
             frame = self._fed.get(index)
-        if frame is None:
-            if self.load is None:
-                raise KeyError(f"frame {index} was neither fed nor can be loaded")
-            frame = self.load(index)
-        return frame
+        return self._loaded(index) if frame is None else frame
+
+    def _loaded(self, index: int) -> Frame:
+        if self.load is None:
+            raise KeyError(f"frame {index} was neither fed nor can be loaded")
+        return self.load(index)
 
     def feed(self, frame: Frame) -> None:
         """A frame captured just now, before its scan exists as a whole."""
@@ -168,8 +169,4 @@ class ViewSource:
     def _make(self, index: int) -> View:
         with self._lock:  # a fed frame that is not kept is used once, then released
             frame = self._fed.get(index) if index in self._keep else self._fed.pop(index, None)
-        if frame is None:
-            if self.load is None:
-                raise KeyError(f"frame {index} was neither fed nor can be loaded")
-            frame = self.load(index)
-        return View(frame, **self._args)
+        return View(self._loaded(index) if frame is None else frame, **self._args)

@@ -199,7 +199,6 @@ class Estimation:
                         self.setup,
                         self.fusion,
                         self.pool,
-                        remote=n in self.remote,
                     )  # fmt: skip
                     for n in self.names
                 }
@@ -297,15 +296,12 @@ def _submit_entries(
     setup: EstimationSetup,
     fusion: list[str],
     pool: Workers,
-    *,
-    remote: bool,
 ):
     """Submit one estimator's single and multi entries; returns the function that collects
     them with its fusion entries (``fused_jobs``, from _submit_fusion), {"single", "multi",
-    "fusion": {strategy: entry}} (the strategies of ``fusion``), with what the recording shows of them (the per-view estimates
-    handed to fusion, each strategy's result). ``seen``: its per-view estimates with each
-    view's time and believed camera pose, in frame order; ``remote``: it runs in the worker
-    process."""
+    "fusion": {strategy: entry}} (the strategies of ``fusion``), with what the recording shows
+    of them (the per-view estimates handed to fusion, each strategy's result). ``seen``: its
+    per-view estimates with each view's time and believed camera pose, in frame order."""
     per_view = {i: est for i, (est, _, _) in seen.items()}
     indices = list(per_view)
     single_index = setup.estimation.single_frame
@@ -325,7 +321,7 @@ def _submit_entries(
         local = (estimator.estimate_cloud, cloud)
         multi_job = (
             pool.submit_gil_bound((estimate_worker.estimate_cloud, estimator.name, cloud), local)
-            if remote
+            if estimator.gil_bound  # in the worker process, if there is one
             else pool.threads.submit(*local)
         )
 

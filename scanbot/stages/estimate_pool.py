@@ -112,9 +112,6 @@ class _GilBoundJob:
     def result(self):
         return (self._here or self._remote).result()
 
-    def done(self) -> bool:
-        return self._here is not None or self._remote.done()
-
 
 class _Inline:
     """An executor that runs each task at once, on the calling thread (estimation.workers = 1)."""

@@ -1,11 +1,7 @@
-"""The estimation stage's worker process (``estimation.processes: 1``).
-
-The point-cloud estimators (PCA, PPF and their ICP) and the fusion strategies are numpy on small
-arrays: they hold the GIL nearly all the time, so two of them on two threads take as long as one
-after the other (PCA on the tee's reconstruction: 0.21 s alone; two at once on two threads 0.42 s,
-in two processes 0.22 s). So they run here, in a process of their own, while the main process
-renders the scan, runs the image estimators (OpenCV's matcher releases the GIL) and fuses the
-reconstruction.
+"""The estimation stage's worker process (``estimation.processes: 1``): the GIL-bound tasks, the
+point-cloud estimators (PCA, PPF and their ICP) and the fusion strategies, run here while the
+main process renders the scan, runs the image estimators and fuses the reconstruction (why:
+scanbot/stages/estimate_pool.py).
 
 The process is spawned (a fork would copy the renderer's threads and GL context). Its tasks run
 one at a time, in the order they were submitted; each is the function the main process would run
