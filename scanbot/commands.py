@@ -15,6 +15,7 @@ from scanbot.config import Scenario, to_yaml
 from scanbot.errors import ScanbotError
 from scanbot.estimators import parse_estimator_list
 from scanbot.io import atomic_path, claim_dir, claim_result_dir, digest, read_json, write_json
+from scanbot.lazy import import_open3d
 from scanbot.models import check_models
 from scanbot.perception.views import ViewSource
 from scanbot.scan_io import ScanRecord, load_scan
@@ -354,8 +355,7 @@ def _reconstruction_fingerprint(scenario: Scenario, scan_fp: str, handeye: dict)
 
 
 def _write_ply(path: Path, result: ReconstructionResult) -> None:
-    import open3d as o3d
-
+    o3d = import_open3d()
     with atomic_path(path, suffix=".ply") as tmp:
         if not o3d.io.write_point_cloud(str(tmp), result.reconstruction.to_point_cloud(), write_ascii=False):
             raise ScanbotError(f"could not write {path}: check the disk and the folder's permissions")

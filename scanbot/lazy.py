@@ -3,13 +3,45 @@ stop early: a bad key, ``scanbot config``) do not pay for open3d or rerun.
 
 ``o3d = lazy_module("open3d")`` gives an object whose first attribute access imports open3d
 (thread-safe); every later access reads the real module's attribute.
+
+Open3D is imported without its plotly helpers (``import_open3d``): its visualization package
+imports plotly and dash for ``draw_plotly`` (0.3-0.5 s of the 0.7-1.0 s import, in the main
+process and again in the estimation's worker process), which scanbot never calls. A stand-in
+module takes their place and imports the real one on first use.
 """
 
 from __future__ import annotations
 
 import importlib
+import sys
 import threading
 from types import ModuleType
+
+PLOTLY_HELPERS = "open3d.visualization.draw_plotly"
+
+
+class _DeferredModule(ModuleType):
+    """Stands in for a module not imported yet: every public name is a function that imports the
+    real module on its first call and calls the real function."""
+
+    def __getattr__(self, attr: str):
+        if attr.startswith("__"):
+            raise AttributeError(attr)
+
+        def deferred(*args, **kwargs):
+            if sys.modules.get(self.__name__) is self:
+                del sys.modules[self.__name__]
+            return getattr(importlib.import_module(self.__name__), attr)(*args, **kwargs)
+
+        deferred.__name__ = deferred.__qualname__ = attr
+        return deferred
+
+
+def import_open3d() -> ModuleType:
+    """open3d, with ``open3d.visualization.draw_plotly`` deferred when open3d is not imported yet."""
+    if "open3d" not in sys.modules and PLOTLY_HELPERS not in sys.modules:
+        sys.modules[PLOTLY_HELPERS] = _DeferredModule(PLOTLY_HELPERS)
+    return importlib.import_module("open3d")
 
 
 class LazyModule:
@@ -21,7 +53,9 @@ class LazyModule:
     def _load(self) -> ModuleType:
         with self._lock:
             if self._module is None:
-                self._module = importlib.import_module(self._name)
+                self._module = (
+                    import_open3d() if self._name == "open3d" else importlib.import_module(self._name)
+                )
         return self._module
 
     def __getattr__(self, attr: str):

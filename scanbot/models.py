@@ -30,6 +30,7 @@ from scipy.spatial.distance import pdist
 
 from scanbot.errors import ModelError, ScanbotWarning
 from scanbot.geometry.symmetry import symmetry_transforms
+from scanbot.lazy import import_open3d
 
 MM_TO_M = 1e-3
 MESH_SUFFIXES = (".ply", ".stl", ".obj")
@@ -334,7 +335,7 @@ def check_models(names: list[str], directory: Path | None = None) -> None:
 
 def _check_symmetries(info: ModelInfo, mesh_mm: trimesh.Trimesh, where: str) -> None:
     """Each declared symmetry maps the surface onto itself within 1 % of the diameter."""
-    import open3d as o3d  # only here: the catalogue is otherwise light to import
+    o3d = import_open3d()  # only here: the catalogue is otherwise light to import
 
     samples, _ = trimesh.sample.sample_surface(mesh_mm, 200, seed=0)
     scene = o3d.t.geometry.RaycastingScene()

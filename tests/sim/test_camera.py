@@ -23,11 +23,14 @@ def mesh_distance_m(mesh, points: np.ndarray) -> np.ndarray:
     return scene.compute_distance(o3d.core.Tensor(points, dtype=o3d.core.float32)).numpy()
 
 
+def view_scenario(w: int, h: int):
+    return tiny_scenario(camera={"width": w, "height": h, "fx": 570.3 * w / 640, "fy": 570.3 * w / 640})
+
+
 @pytest.fixture(scope="module", params=[(160, 120), (640, 480)], ids=["160x120", "640x480"])
 def clean_view(request):
     w, h = request.param
-    scenario = tiny_scenario(camera={"width": w, "height": h, "fx": 570.3 * w / 640, "fy": 570.3 * w / 640})
-    scanner = Scanner(scenario)
+    scanner = Scanner(view_scenario(w, h))
     world = scanner.world
     robot = RobotSim(world, scanner.trajectory(0.5))
     mujoco.mj_forward(world.model, robot.data)
@@ -60,3 +63,22 @@ def test_outputs_follow_the_image_conventions(clean_view):
     # the object is lighter than the table (the paper segments by intensity)
     on = mask == world.target.instance_id
     assert rgb[on].mean() > rgb[~on].mean() + 60
+
+
+def test_mask_matches_mujoco_segmentation(clean_view):
+    """The instance mask decoded from the IDCOLOR pass equals mujoco.Renderer's own segmentation
+    (geom id per pixel) mapped to instance ids through the world's geom table."""
+    world, _, _, _, mask = clean_view
+    h, w = mask.shape
+    scanner = Scanner(view_scenario(w, h))
+    robot = RobotSim(scanner.world, scanner.trajectory(0.5))
+    mujoco.mj_forward(scanner.world.model, robot.data)
+    with mujoco.Renderer(scanner.world.model, h, w) as renderer:
+        renderer.enable_segmentation_rendering()
+        renderer.update_scene(robot.data, camera=scanner.world.camera_id)
+        seg = renderer.render()  # (h, w, 2): object id and type
+    geom = (seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (seg[..., 0] >= 0)
+    expected = np.zeros((h, w), np.uint16)
+    expected[geom] = scanner.world.geom_instance[seg[..., 0][geom]]
+    assert (expected == world.target.instance_id).sum() > 100  # the object is in view
+    np.testing.assert_array_equal(mask, expected)
