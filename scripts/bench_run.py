@@ -12,6 +12,10 @@
    them), as a subprocess: its wall time, the median of --repeats.
 4. The per-stage breakdown of that run (results.json's "timings") and the ratio of the whole
    run to the yardstick.
+The run and the per-stage figures are of the checkout this interpreter's venv installed
+(editable: its ``scanbot`` command and ``import scanbot``), whichever checkout the script is
+started from: compare checkouts with scripts/bench_interleaved.py, which runs each from its own
+directory.
 Targets (issue 12): whole run <= 1.2 x the yardstick render of the scan; import <= 1 s; per
 stage: PCA + ICP <= 10 ms, PPF + ICP <= 50 ms on the reconstruction, each fusion <= 100 ms,
 LINE-2D <= 15 ms per frame, reconstruction of 15 keyframes <= 1 s.
