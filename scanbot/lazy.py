@@ -24,17 +24,39 @@ class _DeferredModule(ModuleType):
     """Stands in for a module not imported yet: every public name is a function that imports the
     real module on its first call and calls the real function."""
 
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self._lock = threading.Lock()
+
     def __getattr__(self, attr: str):
-        if attr.startswith("__"):
+        if attr.startswith("_"):
             raise AttributeError(attr)
 
         def deferred(*args, **kwargs):
-            if sys.modules.get(self.__name__) is self:
-                del sys.modules[self.__name__]
-            return getattr(importlib.import_module(self.__name__), attr)(*args, **kwargs)
+            return getattr(self._real(), attr)(*args, **kwargs)
 
         deferred.__name__ = deferred.__qualname__ = attr
+        deferred.deferred_by = self
         return deferred
+
+    def _real(self) -> ModuleType:
+        """The real module, imported once. Importing it sets its name on its package (over a
+        function the package imported from it under the same name, open3d's ``draw_plotly``),
+        so each name the package took from this stand-in is bound to the real one again."""
+        with self._lock:
+            if sys.modules.get(self.__name__) is not self:
+                return importlib.import_module(self.__name__)
+            package = sys.modules.get(self.__name__.rpartition(".")[0])
+            taken = {
+                k: v.__name__
+                for k, v in (vars(package) if package else {}).items()
+                if getattr(v, "deferred_by", None) is self
+            }
+            del sys.modules[self.__name__]
+            real = importlib.import_module(self.__name__)
+            for name, attr in taken.items():
+                setattr(package, name, getattr(real, attr))
+            return real
 
 
 def import_open3d() -> ModuleType:

@@ -35,12 +35,22 @@ def test_open3d_is_imported_without_plotly_and_its_helpers_still_work():
         cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.eye(3)))
         print(len(cloud.points), "dash" in sys.modules, "plotly" in sys.modules)
         import open3d.visualization as vis
+        print(vis.draw_plotly.__module__)  # a stand-in's
         figure = vis.get_plotly_fig([cloud])  # the real helper, imported now
         print(type(figure).__name__, len(figure.data), "dash" in sys.modules)
-        print(import_open3d() is sys.modules["open3d"])
+        # importing the real module set its name on the package over the function open3d took
+        # from it; the package's names are the real functions again
+        print(vis.draw_plotly.__module__, vis.get_plotly_fig.__module__)
+        print(len(vis.get_plotly_fig([cloud]).data), import_open3d() is sys.modules["open3d"])
         """
     )
-    assert out.splitlines() == ["3 False False", "Figure 1 True", "True"]
+    assert out.splitlines() == [
+        "3 False False",
+        "scanbot.lazy",
+        "Figure 1 True",
+        "open3d.visualization.draw_plotly open3d.visualization.draw_plotly",
+        "1 True",
+    ]
 
 
 def test_open3d_imported_first_by_someone_else_is_left_alone():
