@@ -180,10 +180,9 @@ class Estimation:
         truth = self._truth
         try:
             with self.timings.measure("views_s"):
-                total = sum(len(j) for j in self._jobs.values())
-                with tqdm(total=total, desc="estimate", unit="view", disable=not self.progress) as bar:
-                    prepared = self._fusion.result()
-                    bar.update(total)
+                jobs = [j for by_index in self._jobs.values() for j in by_index.values()]
+                with tqdm(total=len(jobs), desc="estimate", unit="view", disable=not self.progress) as bar:
+                    prepared = self.pool.wait_counting(self._fusion, jobs, bar)
                 seen = {n: prepared[n][0] for n in self.names}
                 for name in self.names:
                     self.timings[f"{name}_view_s_sum"] = sum(e.time_s for e, _, _ in seen[name].values())

@@ -61,12 +61,31 @@ class Workers:
     def help(self) -> None:
         """Run queued worker-process tasks on this thread, the last submitted first, until the
         worker process has started all that are left (so a view job is never taken from under a
-        later one that needs the frame it carries)."""
+        later one that needs the frame it carries).
+
+        Only once the fusions are submitted: each task taken over is a cancelled future the
+        executor still lists, and should the worker process die then, Python 3.11's executor
+        fails on it while failing the pending tasks (CPython gh-107219, fixed in 3.12), which can
+        leave later ones unresolved. Taking over a given scan's queued views too (run --scan:
+        12.05 -> 10.68 s) widened that window, so it is not done."""
         while True:
             with self._lock:
                 job = self._queued.pop() if self._queued else None
             if job is None or not job.take_over():
                 return
+
+    @staticmethod
+    def wait_counting(future: Future, jobs: list, bar):
+        """``future``'s result; meanwhile ``bar`` (tqdm) counts the ``jobs`` done. (The main process
+        does not take over queued tasks here: see ``help``.)"""
+        while True:
+            try:
+                result = future.result(timeout=0.2)
+                break
+            except TimeoutError:
+                bar.update(sum(job.done() for job in jobs) - bar.n)
+        bar.update(bar.total - bar.n)
+        return result
 
     def __enter__(self) -> Workers:
         return self
@@ -92,7 +111,7 @@ def estimation_pool(setup) -> Workers:
 
 class _GilBoundJob:
     """A task queued in the worker process, which the main process may take over while it has not
-    started there (``take_over`` runs it here). ``result`` as a Future's."""
+    started there (``take_over`` runs it here). ``done`` and ``result`` as a Future's."""
 
     def __init__(self, remote: Future, local: tuple) -> None:
         self._remote = remote
@@ -108,6 +127,9 @@ class _GilBoundJob:
         except Exception as exc:  # noqa: BLE001 - kept for result(), as a Future keeps it
             self._here.set_exception(exc)
         return True
+
+    def done(self) -> bool:
+        return (self._here or self._remote).done()
 
     def result(self):
         return (self._here or self._remote).result()

@@ -256,3 +256,42 @@ def test_a_broken_worker_process_refuses_new_tasks_naming_the_way_around_it(scan
             first.result()
         with pytest.raises(ScanbotError, match=r"worker process ended unexpectedly.*estimation.processes: 0"):
             pool.submit_gil_bound((abs, -2), (abs, -2))
+
+
+def test_the_progress_bar_counts_the_views_done_while_waiting():
+    """While the estimation waits for the views, its progress bar follows each view done, not
+    jumping from nothing to all."""
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    from scanbot.stages.estimate_pool import Workers
+
+    class Bar:
+        def __init__(self, total):
+            self.total, self.n, self.seen = total, 0, []
+
+        def update(self, k):
+            self.n += k
+            self.seen.append(self.n)
+
+    gates = [threading.Event() for _ in range(4)]
+    with ThreadPoolExecutor(4) as threads:
+        jobs = [threads.submit(gate.wait, 10) for gate in gates]
+        views = threads.submit(lambda: [job.result() for job in jobs])
+        bar = Bar(len(jobs))
+
+        def release_one_by_one():
+            for gate in gates:
+                count = bar.n
+                gate.set()
+                for _ in range(100):  # until the bar has seen it
+                    if bar.n > count:
+                        break
+                    threading.Event().wait(0.05)
+
+        releaser = threading.Thread(target=release_one_by_one)
+        releaser.start()
+        assert Workers.wait_counting(views, jobs, bar) == [True] * 4
+        releaser.join()
+    assert bar.n == 4 and bar.seen == sorted(bar.seen)
+    assert {1, 2, 3} <= set(bar.seen)  # each view counted as it was done
