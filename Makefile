@@ -14,6 +14,9 @@ $(VENV)/.installed: pyproject.toml scripts/install_system_deps.sh
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev]'
+	# scanbot's bytecode, for environments that set PYTHONDONTWRITEBYTECODE (Docker's Python
+	# images, this project's CI): else every process compiles scanbot's modules again
+	$(PY) -m compileall -q scanbot
 	touch $@
 
 demo: setup

@@ -242,23 +242,28 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from scanbot import commands
-    from scanbot.stages.results import results_table
+    from scanbot.stages.worker_process import spawned
 
     _check_rrd(args.rerun)
-    names, fusion = _names(args)
     scenario = _scenario(args)
-    payload, notes = commands.run(
-        scenario,
-        args.out,
-        scan_dir=args.scan,
-        obj_id=args.obj_id,
-        estimators=names,
-        fusion=fusion,
-        rerun_path=args.rerun,
-        progress=not args.quiet,
-        rerun_all_frames=args.rerun_all_frames,
-    )
+    # the estimation's worker process imports its modules while this one imports its own
+    with spawned(scenario.estimation.processes > 0) as worker:
+        from scanbot import commands
+        from scanbot.stages.results import results_table
+
+        names, fusion = _names(args)
+        payload, notes = commands.run(
+            scenario,
+            args.out,
+            scan_dir=args.scan,
+            obj_id=args.obj_id,
+            estimators=names,
+            fusion=fusion,
+            rerun_path=args.rerun,
+            progress=not args.quiet,
+            rerun_all_frames=args.rerun_all_frames,
+            worker=worker,
+        )
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
     rec = payload["reconstruction"]

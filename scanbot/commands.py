@@ -4,6 +4,7 @@ results atomically. The CLI parses arguments and calls these; so can a script.""
 from __future__ import annotations
 
 import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -122,11 +123,15 @@ def run(
     rerun_path: Path | None = None,
     progress: bool = True,
     rerun_all_frames: bool = False,
+    worker: ProcessPoolExecutor | None = None,
 ) -> tuple[dict, list[str]]:
     """``scanbot run``, the main job: calibration (cached) -> scan -> reconstruction -> every
     estimator, single and multi view, and every fusion strategy; writes results.json. The same
     command again into the same ``out_dir`` reuses what still matches and replaces the rest.
     With ``scan_dir`` (a scanbot scan or a BOP scene, ``obj_id`` its target) nothing is scanned.
+    ``worker``: the estimation's worker process, spawned beforehand
+    (scanbot.stages.worker_process.spawned, which stops it should the run fail before its
+    estimation starts); the estimation uses it and shuts it down.
 
     The stages overlap where their data allow it: each frame's estimates run while the next
     frames render (the point-cloud estimators in the estimation's worker process), and the
@@ -141,7 +146,7 @@ def run(
         check_scan_models(scenario, given)
     setup = EstimationSetup.of(scenario)
     recording = optional_recording(rerun_path, "run", scenario, all_frames=rerun_all_frames)
-    with recording as rlog, estimation_pool(setup) as pool:
+    with recording as rlog, estimation_pool(setup, worker) as pool:
         with timings.measure("calibration_s"):
             handeye, source = _handeye(scenario, out_dir, None, given)
         T_tool_cam = T_tool_cam_for_pipeline(scenario.calibration, handeye)

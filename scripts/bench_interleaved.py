@@ -8,7 +8,9 @@ older commit, say: ``git worktree add /tmp/old c8d0b1a``), each from inside its 
 would run this checkout's code instead. Prints each checkout's median wall time and CPU time
 (user + sys of the run and its worker processes) and whether its results.json is identical to
 the first checkout's (``scripts/diff_results.py``, timings aside). The machine's speed drifts
-within minutes; runs in turn see the same drift.
+within minutes; runs in turn see the same drift. Each checkout's bytecode is compiled first, as
+``make setup`` does, so that none pays for compiling its modules where PYTHONDONTWRITEBYTECODE
+is set.
 """
 
 from __future__ import annotations
@@ -54,6 +56,8 @@ def main() -> None:
 
 
 def report(args, work: Path) -> None:
+    for checkout in args.checkouts:
+        subprocess.run([sys.executable, "-m", "compileall", "-q", "scanbot"], cwd=checkout, check=True)
     times: dict[Path, list[tuple[float, float]]] = {c: [] for c in args.checkouts}
     for r in range(args.rounds):
         for k, checkout in enumerate(args.checkouts):

@@ -9,7 +9,8 @@
 2. ``import scanbot.cli, scanbot.commands`` in a fresh interpreter (what every command pays).
 3. ``scanbot run SCENARIO`` into a new --out, every estimator and fusion strategy, caches warm
    (LINE-2D templates, PPF table, hand-eye calibration from the user cache; a warm-up run fills
-   them), as a subprocess: its wall time, the median of --repeats.
+   them; scanbot's bytecode compiled, as ``make setup`` does), as a subprocess: its wall time,
+   the median of --repeats.
 4. The per-stage breakdown of that run (results.json's "timings") and the ratio of the whole
    run to the yardstick.
 The run and the per-stage figures are of the checkout this interpreter's venv installed
@@ -24,6 +25,7 @@ LINE-2D <= 15 ms per frame, reconstruction of 15 keyframes <= 1 s.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import shutil
@@ -123,6 +125,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     env = {**os.environ, "CI": "1"}
+    # scanbot's bytecode, as ``make setup`` compiles it (PYTHONDONTWRITEBYTECODE is set here)
+    package = importlib.util.find_spec("scanbot").submodule_search_locations[0]  # the installed one
+    subprocess.run([sys.executable, "-m", "compileall", "-q", package], check=True)
     work = Path(tempfile.mkdtemp(prefix="bench_run-"))
     try:
         run_once(args.scenario, work / "warmup", env)  # templates, PPF table, calibration cached

@@ -254,6 +254,13 @@ def test_run_end_to_end(tmp_path, capsys, monkeypatch):
     again = json.loads((out / "results.json").read_text())
     assert differences(results, again, ignore=frozenset({"handeye.source"})) == []
     assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
+    # the worker process the command spawns before its imports gives the results of none
+    alone = tmp_path / "alone"
+    argv = ["run", str(scenario), "--out", str(alone), "--set", "estimation.processes=0", "--quiet"]
+    assert main(argv) == 0
+    capsys.readouterr()
+    in_process = json.loads((alone / "results.json").read_text())
+    assert differences(results, in_process, ignore=frozenset({"handeye.source"})) == []
     # a new --out takes the calibration from the user cache
     argv = ["run", str(scenario), "--out", str(tmp_path / "run2"), "--estimators", "pca", "--fusion", "none"]
     assert main([*argv, "--quiet"]) == 0

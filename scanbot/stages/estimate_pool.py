@@ -17,16 +17,18 @@ from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
 from scanbot.errors import ScanbotError
-from scanbot.stages import estimate_worker
+from scanbot.stages import estimate_worker, worker_process
 
 
 class Workers:
     """Where an estimation's tasks run: ``threads`` (``estimation.workers`` threads, or inline
     for one) and, with ``estimation.processes``, ``process``: the worker process of the GIL-bound
-    tasks, started by the Estimation that uses it (which knows the model). Leaving the with-block
-    waits for both; leaving it by an exception cancels what has not started."""
+    tasks, configured by the Estimation that uses it (which knows the model); ``spawned``, one
+    spawned beforehand (scanbot.stages.worker_process.spawn), is used instead of spawning one.
+    Leaving the with-block waits for both; leaving it by an exception cancels what has not
+    started."""
 
-    def __init__(self, setup) -> None:
+    def __init__(self, setup, spawned: ProcessPoolExecutor | None = None) -> None:
         workers = setup.estimation.workers
         self.threads = (
             ThreadPoolExecutor(max_workers=workers, thread_name_prefix="estimate")
@@ -35,14 +37,29 @@ class Workers:
         )
         self.processes = setup.estimation.processes
         self.process: ProcessPoolExecutor | None = None
+        self._spawned = spawned  # until start_process takes it
         self._queued: list[_GilBoundJob] = []  # in submission order
         self._lock = threading.Lock()
 
-    def start_process(self, estimator_classes: dict, strategy_classes: list, setup, **kwargs) -> None:
+    def start_process(
+        self,
+        estimator_classes: dict,
+        strategy_classes: list,
+        setup,
+        *,
+        model_name: str,
+        models_dir,
+        intrinsics,
+        view_args: dict,
+    ) -> None:
         """Start the worker process (with ``estimation.processes``, once) for these estimators
-        and strategies (arguments of scanbot.stages.estimate_worker.start)."""
+        and strategies: its first task configures it (scanbot.stages.estimate_worker.configure)."""
         if self.processes and self.process is None:
-            self.process = estimate_worker.start(estimator_classes, strategy_classes, setup, **kwargs)
+            self.process, self._spawned = self._spawned or worker_process.spawn(), None
+            self.process.submit(
+                estimate_worker.configure, estimator_classes, strategy_classes, setup, model_name, models_dir,
+                intrinsics, view_args,
+            )  # fmt: skip
 
     def submit_gil_bound(self, remote: tuple, local: tuple):
         """A GIL-bound task: ``remote`` (function, *args) in the worker process, or, without one,
@@ -93,8 +110,9 @@ class Workers:
     def __exit__(self, exc_type, exc, tb) -> None:
         cancel = exc_type is not None
         self.threads.shutdown(wait=True, cancel_futures=cancel)
-        if self.process is not None:
-            self.process.shutdown(wait=True, cancel_futures=cancel)
+        for process in (self.process, self._spawned):  # a spawned one unused: no GIL-bound task
+            if process is not None:
+                process.shutdown(wait=True, cancel_futures=cancel)
 
 
 def worker_died(exc: BaseException) -> ScanbotError:
@@ -104,9 +122,9 @@ def worker_died(exc: BaseException) -> ScanbotError:
     )
 
 
-def estimation_pool(setup) -> Workers:
+def estimation_pool(setup, spawned: ProcessPoolExecutor | None = None) -> Workers:
     """The executors of an estimation (``Workers``)."""
-    return Workers(setup)
+    return Workers(setup, spawned)
 
 
 class _GilBoundJob:
