@@ -18,6 +18,8 @@ Sources:
 
 from __future__ import annotations
 
+import sys
+
 import cv2
 import numpy as np
 from scipy.special import ndtri
@@ -102,9 +104,27 @@ def _ray_terms(intr: Intrinsics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 _NORMAL_LUT = ndtri((np.arange(65536) + 0.5) / 65536).astype(np.float32)
 
 
+def uniform_u16(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """``rng.integers(0, 65536, size=shape, dtype=np.uint16)``: the same draws, leaving the
+    same generator state, in half the time (0.9 against 1.9 ms for 0.9 M). numpy draws full-range
+    uint16 as the bit generator's 32-bit outputs split in two, low half first, and PCG64 makes
+    those from its 64-bit outputs the same way, so with no 32-bit half held over from an earlier
+    draw (``has_uint32``) and a multiple of four draws, they are the raw outputs seen as uint16."""
+    n = int(np.prod(shape))
+    bits = rng.bit_generator
+    if (
+        n % 4 == 0
+        and type(bits) is np.random.PCG64
+        and sys.byteorder == "little"
+        and not bits.state["has_uint32"]
+    ):
+        return bits.random_raw(n // 4).view(np.uint16).reshape(shape)
+    return rng.integers(0, 65536, size=shape, dtype=np.uint16)
+
+
 def standard_normal_fast(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
     """Draws of N(0, 1), float32, from ``rng`` through the inverse-CDF table."""
-    return np.take(_NORMAL_LUT, rng.integers(0, 65536, size=shape, dtype=np.uint16))
+    return np.take(_NORMAL_LUT, uniform_u16(rng, shape))
 
 
 def apply_depth_noise(
@@ -196,5 +216,5 @@ def apply_rgb_noise(rgb: np.ndarray, *, spec: RgbNoiseSpec, rng: np.random.Gener
     # rgb is integer, so round(rgb + n) = rgb + round(n): draw rounded noise from an integer table
     # and add it with saturation.
     table = np.rint(_NORMAL_LUT * np.float32(spec.sigma)).astype(np.int16)
-    noise = np.take(table, rng.integers(0, 65536, size=rgb.shape, dtype=np.uint16))
+    noise = np.take(table, uniform_u16(rng, rgb.shape))
     return cv2.add(rgb, noise, dtype=cv2.CV_8U)

@@ -14,6 +14,7 @@ from scanbot.sim.noise import (
     nguyen_axial_sigma_m,
     nguyen_lateral_sigma_px,
     standard_normal_fast,
+    uniform_u16,
 )
 
 INTR = Intrinsics(width=160, height=120, fx=142.575, fy=142.575, cx=79.5, cy=59.5)
@@ -136,6 +137,34 @@ def test_noise_is_seeded():
 def test_fast_normal_sampler_moments():
     x = standard_normal_fast(np.random.default_rng(0), (1_000_000,))
     assert abs(x.mean()) < 0.005 and abs(x.std() - 1) < 0.005
+
+
+@pytest.mark.parametrize("shape", [(120, 160, 3), (120, 160), (7,), (3, 5), (2, 3)])
+@pytest.mark.parametrize("held_half", [False, True])
+def test_uniform_u16_is_rng_integers_draw_for_draw_and_state_for_state(shape, held_half):
+    """The raw-bits shortcut (a multiple of four draws, no 32-bit half held over) and its fallback
+    both give numpy's own full-range uint16 draws and leave the generator where numpy leaves it."""
+    ours, numpys = np.random.default_rng(11), np.random.default_rng(11)
+    for rng in (ours, numpys):
+        rng.integers(0, 65536, size=8, dtype=np.uint16)
+        if held_half:  # a float32 draw takes one 32-bit half of a 64-bit output, holding the other
+            rng.random(1, dtype=np.float32)
+    assert ours.bit_generator.state["has_uint32"] == held_half
+    for _ in range(2):  # and again from the state each leaves
+        a = uniform_u16(ours, shape)
+        b = numpys.integers(0, 65536, size=shape, dtype=np.uint16)
+        assert a.dtype == np.uint16 and a.shape == shape
+        assert np.array_equal(a, b)
+        assert live_state(ours) == live_state(numpys)
+    assert np.array_equal(ours.random(3, dtype=np.float32), numpys.random(3, dtype=np.float32))
+    assert np.array_equal(ours.random(5), numpys.random(5))
+
+
+def live_state(rng: np.random.Generator) -> tuple:
+    """What a PCG64's later draws depend on: ``uinteger``, the held 32-bit half, is read only while
+    ``has_uint32`` is set (numpy leaves a spent one behind)."""
+    s = rng.bit_generator.state
+    return s["state"]["state"], s["state"]["inc"], s["has_uint32"], s["uinteger"] if s["has_uint32"] else None
 
 
 def test_rgb_noise_sigma_and_switch():
