@@ -3,7 +3,8 @@
     python scripts/bench_interleaved.py CHECKOUT [CHECKOUT ...] [--rounds 4] [--scenario scenes/default.yaml]
 
 Each round runs ``python -m scanbot.cli run SCENARIO`` once per checkout (a git worktree of an
-older commit, say: ``git worktree add /tmp/old c8d0b1a``), each from inside its own checkout:
+older commit, say: ``git worktree add /tmp/old c8d0b1a``), in the given order and the next round
+in reverse, each from inside its own checkout:
 ``python -m`` puts the current directory first on the path, so a PYTHONPATH pointing elsewhere
 would run this checkout's code instead. Prints each checkout's median wall time and CPU time
 (user + sys of the run and its worker processes) and whether its results.json is identical to
@@ -60,7 +61,8 @@ def report(args, work: Path) -> None:
         subprocess.run([sys.executable, "-m", "compileall", "-q", "scanbot"], cwd=checkout, check=True)
     times: dict[Path, list[tuple[float, float]]] = {c: [] for c in args.checkouts}
     for r in range(args.rounds):
-        for k, checkout in enumerate(args.checkouts):
+        order = list(enumerate(args.checkouts))
+        for k, checkout in order if r % 2 == 0 else order[::-1]:  # neither always runs first
             times[checkout].append(run_once(checkout.resolve(), args.scenario, work / f"{k}-{r}"))
 
     def results(k: int) -> dict:
