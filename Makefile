@@ -15,7 +15,7 @@ $(VENV)/.installed: pyproject.toml scripts/install_system_deps.sh
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev]'
 	# scanbot's bytecode, for environments that set PYTHONDONTWRITEBYTECODE (Docker's Python
-	# images, this project's CI): else every process compiles scanbot's modules again
+	# images, the machine the README's figures come from): else every process compiles it again
 	$(PY) -m compileall -q scanbot
 	touch $@
 
