@@ -9,8 +9,8 @@ export MUJOCO_GL ?= egl
 
 setup: $(VENV)/.installed
 
-$(VENV)/.installed: pyproject.toml scripts/install_system_deps.sh
-	bash scripts/install_system_deps.sh
+$(VENV)/.installed: pyproject.toml scripts/setup/install_system_deps.sh
+	bash scripts/setup/install_system_deps.sh
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev]'
@@ -29,17 +29,17 @@ test: setup
 lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
-	$(PY) scripts/check_layout.py
+	$(PY) scripts/check/check_layout.py
 
 format: setup
 	$(VENV)/bin/ruff format .
 	$(VENV)/bin/ruff check --fix .
 
 models: setup
-	$(PY) scripts/build_models.py
+	$(PY) scripts/setup/build_models.py
 
 bench: setup
-	$(PY) scripts/bench_scan.py
+	$(PY) scripts/bench/bench_scan.py
 
 clean:
 	rm -rf out .pytest_cache

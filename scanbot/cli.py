@@ -1,4 +1,5 @@
-"""The ``scanbot`` command: argument parsing only, one call into scanbot.commands per command.
+"""The ``scanbot`` command: one call into scanbot.commands per command (its arguments and help
+texts are in scanbot.cli_parser).
 
 Bad input prints one message naming the cause and the fix, and exits with status 2; nothing
 half-written is left behind.
@@ -11,130 +12,14 @@ import sys
 import warnings
 from pathlib import Path
 
+from scanbot.cli_parser import build_parser
+
 EXIT_BAD_INPUT = 2
 
 
-def _scenario_arguments(p: argparse.ArgumentParser, *, seed: bool = True) -> None:
-    p.add_argument("scenario", type=Path, help="scenario YAML, e.g. scenes/default.yaml")
-    p.add_argument(
-        "--set",
-        dest="settings",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario key, e.g. --set estimators.ppf.angle_bins=24 (repeatable)",
-    )
-    if seed:
-        p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
-
-
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="scanbot", description="Simulated eye-in-hand scans and pose estimation."
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
-    rerun = {"type": Path, "default": None, "metavar": "FILE.rrd", "help": "also write a Rerun recording"}
-    all_frames = {
-        "action": "store_true",
-        "help": "record depth and masks on every frame, not only on the keyframes (a larger file)",
-    }
-
-    scan = sub.add_parser("scan", help="simulate the pre-scan and write its frames")
-    _scenario_arguments(scan)
-    scan.add_argument("--out", type=Path, required=True, help="output directory for the scan")
-    scan.add_argument("--rerun", **rerun)
-    scan.add_argument("--rerun-all-frames", **all_frames)
-    scan.add_argument("--quiet", action="store_true", help="no progress bar")
-
-    cal = sub.add_parser("calibrate", help="hand-eye calibration from a simulated ChArUco board")
-    _scenario_arguments(cal)
-    cal.add_argument("--out", type=Path, required=True, help="output directory (handeye.json)")
-    cal.add_argument(
-        "--method", default=None, help="tsai, park, horaud, andreff or daniilidis (default: scenario's)"
-    )
-    cal.add_argument("--rerun", **rerun)
-
-    rec = sub.add_parser("reconstruct", help="calibrate, scan and fuse the keyframes into one object cloud")
-    _scenario_arguments(rec)
-    rec.add_argument("--out", type=Path, required=True, help="output directory (reconstruction.ply/.json)")
-    scan_help = (
-        "an existing scan: a scanbot scan directory or a BOP scene (DATASET/test/000000); default: scan now"
-    )
-    obj_help = "the target object of a BOP scene (default: its one target in test_targets_bop19.json)"
-    rec.add_argument("--scan", type=Path, default=None, help=scan_help)
-    rec.add_argument("--obj-id", type=int, default=None, help=obj_help)
-    rec.add_argument("--handeye", type=Path, default=None, help="a handeye.json (default: calibrate, cached)")
-    rec.add_argument("--rerun", **rerun)
-    rec.add_argument("--rerun-all-frames", **all_frames)
-    rec.add_argument("--quiet", action="store_true", help="no progress bar")
-
-    run = sub.add_parser(
-        "run", help="the main job: calibrate, scan, reconstruct, estimate (single and multi view)"
-    )
-    _scenario_arguments(run)
-    run.add_argument("--out", type=Path, required=True, help="output directory (results.json and the stages)")
-    run.add_argument("--scan", type=Path, default=None, help=scan_help)
-    run.add_argument("--obj-id", type=int, default=None, help=obj_help)
-    run.add_argument(
-        "--estimators", default=None, help="comma-separated, e.g. pca,ppf (default: the scenario's)"
-    )
-    run.add_argument(
-        "--fusion",
-        default=None,
-        help="comma-separated: ransac,mpape,particle,hmm,mhmm, or none (default: all)",
-    )
-    run.add_argument("--rerun", **rerun)
-    run.add_argument("--rerun-all-frames", **all_frames)
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
-
-    cmp = sub.add_parser(
-        "compare", help="repeated trials: the paper's Table 2 and Fig. 7, ground-truth statistics, sweeps"
-    )
-    cmp.add_argument("scenarios", type=Path, nargs="+")
-    cmp.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
-                     help="override a key in every scenario (repeatable)")  # fmt: skip
-    cmp.add_argument("--trials", type=int, required=True, help="trials per scenario (and sweep value)")
-    cmp.add_argument("--out", type=Path, required=True, help="experiment directory (resumable)")
-    cmp.add_argument("--workers", type=int, default=2)
-    cmp.add_argument("--executor", default="local", help="local (process pool) or ray")
-    cmp.add_argument(
-        "--sweep", default=None, metavar="KEY=V1,V2,...", help="e.g. encoders.latency_s=0,0.01,0.02"
-    )
-    cmp.add_argument("--estimators", default=None, help="comma-separated (default: the scenario's)")
-    cmp.add_argument(
-        "--fusion", default=None, help="comma-separated fusion strategies, or none (default: all)"
-    )
-    cmp.add_argument(
-        "--bop-results", type=Path, action="append", default=[], metavar="FILE.csv",
-        help="an external method's BOP19 results on --bop-dataset (repeatable): rows of the summary",
-    )  # fmt: skip
-    cmp.add_argument(
-        "--bop-dataset", type=Path, default=None, help="the `scanbot export-bop` of this experiment"
-    )
-    cmp.add_argument("--quiet", action="store_true")
-
-    bop = sub.add_parser(
-        "export-bop", help="write a scan, a run (with BOP19 result CSVs) or an experiment as a BOP dataset"
-    )
-    bop.add_argument(
-        "run_dir", type=Path, help="the --out of `scanbot scan`, `scanbot run` or `scanbot compare`"
-    )
-    bop.add_argument("--out", type=Path, required=True, help="the BOP dataset's directory")
-    bop.add_argument("--dataset", default=None, help="dataset name in the CSV names (default: scanbot)")
-    bop.add_argument("--quiet", action="store_true", help="no progress bar (an experiment's trials)")
-
-    ev = sub.add_parser(
-        "evaluate", help="score an external method's BOP19 result CSV against a run's ground truth"
-    )
-    ev.add_argument("run_dir", type=Path, help="the --out of `scanbot scan` or `scanbot run`")
-    ev.add_argument("--bop-results", type=Path, required=True, metavar="FILE.csv", help="BOP19 results")
-    ev.add_argument(
-        "--out", type=Path, default=None, help="where evaluation.json goes (default: RUN_DIR/evaluation/NAME)"
-    )
-
-    cfg = sub.add_parser("config", help="print the resolved scenario (every key with its value) as YAML")
-    _scenario_arguments(cfg)
-    return parser
+def _say_recording(path: Path | None) -> None:
+    if path is not None:
+        print(f"rerun recording -> {path} (open it with: rerun {path})")
 
 
 def _check_rrd(path: Path | None) -> None:
@@ -184,8 +69,7 @@ def _cmd_scan(args: argparse.Namespace) -> int:
         f"scan of '{scenario.name}' (seed {scenario.seed}): {summary.frames} frames, target seen in "
         f"{summary.frames_with_target}, {summary.wall_s:.1f} s -> {summary.out_dir}/scan.json"
     )
-    if args.rerun:
-        print(f"rerun recording -> {args.rerun}")
+    _say_recording(args.rerun)
     return 0
 
 
@@ -206,6 +90,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         mark = " <- used" if name == result.method else ""
         print(f"{name:<12}{m['error_translation_mm']:>10.3f}{m['error_rotation_deg']:>11.4f}{mark}")
     print(f"-> {args.out / 'handeye.json'}")
+    _say_recording(args.rerun)
     return 0
 
 
@@ -223,12 +108,13 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         rerun_path=args.rerun,
         progress=not args.quiet,
         rerun_all_frames=args.rerun_all_frames,
+        use_scan_settings=args.use_scan_settings,
     )
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
     cam = report["camera_pose_error"]
     print(
-        f"reconstruction of '{scenario.name}': {len(report['keyframes_used'])} keyframes, {report['points']} points, "
+        f"reconstruction of '{report['scenario']}' (seed {report['seed']}): {len(report['keyframes_used'])} keyframes, {report['points']} points, "
         f"mean surface distance {report['mean_surface_distance_mm']:.3f} mm (p95 {report['p95_surface_distance_mm']:.3f}), "
         f"completeness@2mm {report['completeness_2mm']:.3f}"
     )
@@ -238,6 +124,7 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         f"{cam['after_icp']['mean_rotation_deg']:.3f} deg; {report['reconstruction_time_s']:.2f} s"
     )
     print(f"-> {args.out / 'reconstruction.ply'}, {args.out / 'reconstruction.json'}")
+    _say_recording(args.rerun)
     return 0
 
 
@@ -263,16 +150,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             rerun_all_frames=args.rerun_all_frames,
             worker=worker,
+            use_scan_settings=args.use_scan_settings,
         )
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
     rec = payload["reconstruction"]
     print(
-        f"'{scenario.name}' (seed {scenario.seed}), object {payload['object']}: reconstruction of {rec['points']} points, "
+        f"'{payload['scenario']}' (seed {payload['seed']}), object {payload['object']}: reconstruction of {rec['points']} points, "
         f"mean surface distance {rec['mean_surface_distance_mm']:.3f} mm; single view = keyframe {payload['single_frame']}"
     )
     print(results_table(payload))
     print(f"-> {args.out / 'results.json'}")
+    _say_recording(args.rerun)
     return 0
 
 
@@ -281,7 +170,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from scanbot.experiments.compare import run_compare
 
     names, fusion = _names(args)
-    scenarios = [load_scenario(p, settings=args.settings) for p in args.scenarios]
+    scenarios = [load_scenario(p, seed=args.seed, settings=args.settings) for p in args.scenarios]
     _, table = run_compare(
         scenarios,
         args.out,
@@ -348,11 +237,12 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    args = build_parser().parse_args(argv)
     from scanbot.errors import ScanbotError, ScanbotWarning
+    from scanbot.progress import quiet_if
 
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), quiet_if(getattr(args, "quiet", False)):
             warnings.simplefilter("always", ScanbotWarning)
             warnings.showwarning = _show_warning
             return COMMANDS[args.command](args)

@@ -13,6 +13,7 @@ import numpy as np
 from scanbot.bop.scene import is_bop_scene, load_bop_scene
 from scanbot.calibration import HandEyeResult, T_tool_cam_for_pipeline, load_handeye, write_handeye
 from scanbot.config import Scenario, to_yaml
+from scanbot.config.scan_match import scenario_for_scan
 from scanbot.errors import ScanbotError
 from scanbot.estimators import parse_estimator_list
 from scanbot.io import atomic_path, claim_dir, claim_result_dir, digest, read_json, write_json
@@ -34,11 +35,21 @@ from scanbot.viz.stage_log import log_recorded_scan
 
 # the "calibration" of a BOP scene: none, its frames state their camera poses
 STATED_POSES = {"T_tool_cam": np.eye(4).tolist(), "T_tool_cam_true": np.eye(4).tolist(), "fingerprint": None}
-RUN_ENTRIES = ("calibration", "scan", "reconstruction.json", "reconstruction.ply", "results.json")
+# what a run directory holds; evaluation/ is `scanbot evaluate RUN_DIR`'s, kept across re-runs
+RUN_ENTRIES = (
+    "calibration",
+    "scan",
+    "reconstruction.json",
+    "reconstruction.ply",
+    "results.json",
+    "evaluation",
+)
 
 
 def config(scenario: Scenario) -> str:
-    """``scanbot config``: the resolved scenario as YAML."""
+    """``scanbot config``: the resolved scenario as YAML, its models checked in the catalogue
+    (as every command that would run it checks them)."""
+    check_scenario_models(scenario)
     return to_yaml(scenario)
 
 
@@ -96,6 +107,7 @@ def reconstruct(
     rerun_path: Path | None = None,
     progress: bool = True,
     rerun_all_frames: bool = False,
+    use_scan_settings: bool = False,
 ) -> tuple[dict, list[str]]:
     """``scanbot reconstruct``: calibrate (cached), scan (unless given: a scanbot scan or a BOP
     scene, ``obj_id`` its target), reconstruct; writes reconstruction.ply/.json. Returns the
@@ -105,7 +117,7 @@ def reconstruct(
     with optional_recording(rerun_path, "reconstruct", scenario, all_frames=rerun_all_frames) as rlog:
         done = reconstruction_in(
             scenario, out_dir, scan_dir=scan_dir, obj_id=obj_id, handeye_path=handeye_path, rlog=rlog,
-            progress=progress,
+            progress=progress, use_scan_settings=use_scan_settings,
         )  # fmt: skip
         if rlog:
             rlog.rec.send_blueprint(scan_blueprint(done.scan.T_base_obj_gt[:3, 3]))
@@ -124,11 +136,14 @@ def run(
     progress: bool = True,
     rerun_all_frames: bool = False,
     worker: ProcessPoolExecutor | None = None,
+    use_scan_settings: bool = False,
 ) -> tuple[dict, list[str]]:
     """``scanbot run``, the main job: calibration (cached) -> scan -> reconstruction -> every
     estimator, single and multi view, and every fusion strategy; writes results.json. The same
     command again into the same ``out_dir`` reuses what still matches and replaces the rest.
-    With ``scan_dir`` (a scanbot scan or a BOP scene, ``obj_id`` its target) nothing is scanned.
+    With ``scan_dir`` (a scanbot scan or a BOP scene, ``obj_id`` its target) nothing is scanned;
+    a scanbot scan made with other scan settings is refused unless ``use_scan_settings``, which
+    runs (and reports) it under its own scenario name, seed and scan settings.
     ``worker``: the estimation's worker process, spawned beforehand
     (scanbot.stages.worker_process.spawned, which stops it should the run fail before its
     estimation starts); the estimation uses it and shuts it down.
@@ -143,6 +158,7 @@ def run(
     with timings.measure("check_s"):
         claim_dir(out_dir, owned=RUN_ENTRIES, what="run")
         given = None if scan_dir is None else open_scan(scan_dir, scenario, obj_id=obj_id)
+        scenario = matching_scenario(scenario, given, scan_dir, use_scan_settings)
         check_scan_models(scenario, given)
     setup = EstimationSetup.of(scenario)
     recording = optional_recording(rerun_path, "run", scenario, all_frames=rerun_all_frames)
@@ -217,6 +233,14 @@ def open_scan(scan_dir: Path, scenario: Scenario, *, obj_id: int | None = None):
     return load_scan(scan_dir)
 
 
+def matching_scenario(scenario: Scenario, given, scan_dir, use_scan_settings: bool) -> Scenario:
+    """The scenario to process a given scan with (scanbot.config.scan_match): a BOP scene
+    states no scan settings, so any scenario goes with it."""
+    if given is None or not given.has_robot:
+        return scenario
+    return scenario_for_scan(scenario, given.meta, scan_dir, use_scan_settings=use_scan_settings)
+
+
 def check_scan_models(scenario: Scenario, scan) -> None:
     """The catalogue check: of the scenario's models, or of those of the scan given."""
     if scan is None:
@@ -234,11 +258,13 @@ def reconstruction_in(
     handeye_path: Path | None = None,
     rlog: RerunLog | None,
     progress: bool,
+    use_scan_settings: bool = False,
 ) -> Reconstructed:
     """The calibration, the scan and the reconstruction of a run directory, each reused when its
     fingerprint still matches; reconstruction.ply/.json written. The catalogue check runs
     first (on the models of the scan given, or of the scenario)."""
     given = None if scan_dir is None else open_scan(scan_dir, scenario, obj_id=obj_id)
+    scenario = matching_scenario(scenario, given, scan_dir, use_scan_settings)
     check_scan_models(scenario, given)
     handeye, source = _handeye(scenario, out_dir, handeye_path, given)
     T_tool_cam = T_tool_cam_for_pipeline(scenario.calibration, handeye)

@@ -79,7 +79,7 @@ def _read_info(directory: Path) -> tuple[dict, Path]:
     info_path = directory / "models_info.json"
     if not info_path.is_file():
         raise ModelError(
-            f"{info_path} is missing: run 'python scripts/build_models.py' or point "
+            f"{info_path} is missing: run 'python scripts/setup/build_models.py' or point "
             "SCANBOT_MODELS_DIR at a folder holding models_info.json"
         )
     try:

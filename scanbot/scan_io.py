@@ -30,7 +30,7 @@ from scanbot.sim.scan import Frame
 SCAN_FORMAT = "scanbot-scan/1"
 DEPTH_SCALE_M = 1e-4  # one depth-PNG unit = 0.1 mm: 6.5 m range, 0.05 mm rounding error
 # Noisy sensor images barely compress: the SUB filter with Huffman-only coding writes them in
-# half the default's time at about the same size (scripts/bench_scan.py); masks compress by RLE.
+# half the default's time at about the same size (scripts/bench/bench_scan.py); masks compress by RLE.
 PNG_FAST = [
     cv2.IMWRITE_PNG_COMPRESSION, 1,
     cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY,

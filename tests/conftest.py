@@ -63,3 +63,13 @@ def tiny_scan_dir(tmp_path_factory, tiny) -> Path:
     rrd = out.parent / "tiny.rrd"
     scan(tiny, out, rerun_path=rrd, progress=False)
     return out
+
+
+@pytest.fixture
+def status_lines(monkeypatch):
+    """Status lines on (a command run with --quiet in this process restores the switch, but
+    be sure) and none said yet in this process, so that a test sees each of them."""
+    from scanbot import progress
+
+    monkeypatch.delenv(progress.QUIET_ENV, raising=False)
+    monkeypatch.setattr(progress, "_SAID", set())

@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from scanbot.cli import main
-from scripts.diff_results import differences
+from scripts.check.diff_results import differences
 from tests.conftest import REPO, TINY
 
 
@@ -287,3 +287,113 @@ def test_run_unknown_estimator_lists_the_known_ones(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "unknown estimator(s) sift: choose from line2d, pca, ppf" in err
     assert not (tmp_path / "r").exists()
+
+
+def test_a_scan_made_with_other_settings_is_refused_naming_them(tmp_path, capsys):
+    """The scan is SMALL_RUN's ('tiny', seed 3); a scenario of another name, seed and object may
+    not claim it."""
+    tiny_scan_dir = tmp_path / "scan"
+    assert (
+        main(
+            [
+                "scan",
+                str(write_scenario(tmp_path, SMALL_RUN, "small.yaml")),
+                "--out",
+                str(tiny_scan_dir),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    other = write_scenario(
+        tmp_path, {**SMALL_RUN, "name": "other", "seed": 4, "objects": [{"model": "pvc_elbow"}]}
+    )
+    for command in ("run", "reconstruct"):
+        out = tmp_path / command
+        code = main([command, str(other), "--out", str(out), "--scan", str(tiny_scan_dir), "--quiet"])
+        err = capsys.readouterr().err
+        assert code == 2, err
+        assert f"--scan {tiny_scan_dir} was made with other scan settings (scenario 'tiny', seed 3)" in err
+        assert "than 'other', seed 4" in err
+        assert (
+            "seed: 3 in the scan, 4 here" in err
+            and "objects[0].model: pvc_tee in the scan, pvc_elbow here" in err
+        )
+        assert "--use-scan-settings" in err and "Traceback" not in err
+        assert not out.exists()
+    # the same scan settings under another name and other estimators are the scan's own
+    same = write_scenario(
+        tmp_path, {**SMALL_RUN, "name": "renamed", "estimators": {"ppf": {"angle_bins": 24}}}, "same.yaml"
+    )
+    argv = [
+        "reconstruct",
+        str(same),
+        "--out",
+        str(tmp_path / "same"),
+        "--scan",
+        str(tiny_scan_dir),
+        "--quiet",
+    ]
+    assert main(argv) == 0, capsys.readouterr().err
+    assert json.loads((tmp_path / "same" / "reconstruction.json").read_text())["scenario"] == "renamed"
+    capsys.readouterr()
+    # --use-scan-settings: the scan's settings, name and seed win, and every report carries them
+    out = tmp_path / "as-scanned"
+    argv = ["run", str(other), "--out", str(out), "--scan", str(tiny_scan_dir), "--use-scan-settings"]
+    code = main([*argv, "--estimators", "pca", "--fusion", "none", "--quiet"])
+    text = capsys.readouterr()
+    assert code == 0, text.err
+    results = json.loads((out / "results.json").read_text())
+    assert (results["scenario"], results["seed"], results["object"]) == ("tiny", 3, "pvc_tee")
+    reconstruction = json.loads((out / "reconstruction.json").read_text())
+    assert (reconstruction["scenario"], reconstruction["seed"]) == ("tiny", 3)
+    assert "'tiny' (seed 3), object pvc_tee" in text.out
+    assert "other scan settings" not in text.err  # no note: the scan's own settings were used
+
+
+def test_config_checks_the_models(tmp_path, capsys):
+    scenario = write_scenario(tmp_path, TINY)
+    assert main(["config", str(scenario), "--set", "objects.0.model=rubber_duck"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown object model 'rubber_duck'" in err and "known models are" in err
+    assert main(["config", str(scenario)]) == 0
+    assert "model: pvc_tee" in capsys.readouterr().out
+
+
+def test_version_and_every_option_has_help(capsys):
+    import argparse
+
+    from scanbot import __version__
+    from scanbot.cli_parser import build_parser
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0 and capsys.readouterr().out == f"scanbot {__version__}\n"
+    parser = build_parser()
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(commands.choices) == {
+        "scan", "calibrate", "reconstruct", "run", "compare", "config", "export-bop", "evaluate"
+    }  # fmt: skip
+    for name, sub in commands.choices.items():
+        for action in sub._actions:
+            assert action.help and action.help != argparse.SUPPRESS, f"{name} {action.dest} has no help"
+        reads_scenario = any(a.dest in ("scenario", "scenarios") for a in sub._actions)
+        has = {a.dest for a in sub._actions}
+        assert not reads_scenario or {"settings", "seed"} <= has, f"{name} lacks --set or --seed"
+
+
+def test_compare_seed_is_the_first_trials_seed(tmp_path, monkeypatch, capsys):
+    import scanbot.experiments.compare as compare
+
+    seen = {}
+
+    def fake_run_compare(scenarios, out_dir, **kwargs):
+        seen["seeds"] = [s.seed for s in scenarios]
+        return [], "table"
+
+    monkeypatch.setattr(compare, "run_compare", fake_run_compare)
+    scenario = write_scenario(tmp_path, TINY)
+    argv = ["compare", str(scenario), str(scenario), "--trials", "2", "--out", str(tmp_path / "c")]
+    assert main([*argv, "--seed", "11"]) == 0 and seen["seeds"] == [11, 11]
+    assert main(argv) == 0 and seen["seeds"] == [TINY["seed"]] * 2
+    capsys.readouterr()

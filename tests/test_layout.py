@@ -1,9 +1,9 @@
 """The layout rules of DESIGN.md hold: no import cycle, imports only down the layers, small
-modules (scripts/check_layout.py, also run by make lint)."""
+modules (scripts/check/check_layout.py, also run by make lint)."""
 
 import textwrap
 
-from scripts import check_layout
+from scripts.check import check_layout
 
 
 def test_scanbot_has_no_cycle_no_upward_import_and_no_long_module():

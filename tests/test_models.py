@@ -62,7 +62,7 @@ def test_build_models_writes_the_catalogue_as_committed(tmp_path):
     import subprocess
     import sys
 
-    subprocess.run([sys.executable, str(REPO / "scripts" / "build_models.py"), "--out", str(tmp_path)],
+    subprocess.run([sys.executable, str(REPO / "scripts" / "setup" / "build_models.py"), "--out", str(tmp_path)],
                    check=True, capture_output=True)  # fmt: skip
     for path in (REPO / "models").iterdir():
         assert (tmp_path / path.name).read_bytes() == path.read_bytes(), path.name

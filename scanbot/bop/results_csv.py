@@ -49,10 +49,22 @@ def read_bop_results(path: Path) -> list[BopEstimate]:
     path = Path(path)
     if not path.is_file():
         raise BopResultsError(f"{path} does not exist: pass a BOP19 result CSV ({HEADER})")
+    try:
+        lines = path.read_text().splitlines()
+    except UnicodeDecodeError:
+        raise BopResultsError(f"{path} is not a text file: pass a BOP19 result CSV ({HEADER})") from None
+    # BOP19's format starts with the header line; the toolkit would skip it only on line 1 and
+    # read a file without it all the same, so a file cut or written without it is refused here
+    if not lines or lines[0].strip().lstrip("\ufeff").replace(" ", "") != HEADER:
+        first = lines[0].strip()[:60] if lines else "(empty)"
+        raise BopResultsError(
+            f"{path.name}:1 is '{first}', not the BOP19 header: the file must start with the line "
+            f"'{HEADER}' (then one estimate a line)"
+        )
     out = []
-    for n, raw in enumerate(path.read_text().splitlines(), start=1):
+    for n, raw in enumerate(lines[1:], start=2):
         line = raw.strip()
-        if not line or (n == 1 and HEADER in line):  # the toolkit skips the header on line 1
+        if not line:
             continue
         out.append(_parse(line, f"{path.name}:{n}", n))
     if not out:

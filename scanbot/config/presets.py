@@ -41,7 +41,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 PRESET_NAMES = tuple(PRESETS)
 
-# The realistic preset's error sources, each the keys it sets (scripts/error_budget.py switches
+# The realistic preset's error sources, each the keys it sets (scripts/docs/error_budget.py switches
 # them on one at a time; every key of the preset belongs to exactly one source).
 REALISTIC_SOURCES: dict[str, tuple[str, ...]] = {
     "depth distortion": ("noise.depth.distortion_m",),

@@ -31,6 +31,7 @@ from scanbot.geometry.camera import Intrinsics, convert_camera_axes
 from scanbot.geometry.se3 import inv_T, look_at, quat_wxyz_from_R, rpy_to_R
 from scanbot.io import atomic_path, cache_dir, digest
 from scanbot.models import ModelInfo, load_mesh
+from scanbot.progress import shown_path, status
 from scanbot.sim.camera import RGBDRenderer
 from scanbot.sim.world import World
 
@@ -89,9 +90,12 @@ class TemplateLibrary:
 
 
 def _params_digest(info: ModelInfo, intr: Intrinsics, spec: Line2DSpec, distances: tuple[float, ...]) -> str:
+    # the mesh's content and the point the camera aims at, not the model's name: the same mesh
+    # under another name (a BOP export's obj_000002) reuses the library
     return digest(
         {
             "model": info.file_hash(),
+            "aim_obj_nm": [round(float(c) * 1e9) for c in info.centre_m],
             "camera": intr.to_dict(),
             "views": [spec.subdivisions, spec.min_elevation_deg, spec.inplane_step_deg, list(distances)],
             "format": LIBRARY_FORMAT,
@@ -238,14 +242,27 @@ def load_or_build_library(
     *,
     progress: bool = True,
 ) -> TemplateLibrary:
-    """The cached library for this model file, camera and sampling, else built (with a
-    progress bar) and stored; a stale or corrupt cache is rebuilt."""
+    """The cached library for this mesh (its content, whatever its name), camera and sampling,
+    else built (with a progress bar) and stored; a stale or corrupt cache is rebuilt. A status
+    line says which, and where the library is."""
     key = _params_digest(info, intr, spec, distances)
-    folder = cache_dir() / "line2d" / f"{info.name}-{key}"
+    folder = cache_dir() / "line2d" / key
     if folder.is_dir():
         lib = _load(folder, key)
         if lib is not None:
+            status(
+                f"LINE-2D templates of {info.name}: {len(lib)} reused from {shown_path(folder)}", once=True
+            )
             return lib
+    count = len(distances) * len(view_directions(spec.subdivisions, spec.min_elevation_deg))
+    count *= len(np.arange(0.0, 360.0, spec.inplane_step_deg))
+    status(
+        f"LINE-2D templates of {info.name}: rendering {count} (first use of this mesh, camera and "
+        "template sampling; cached afterwards)"
+    )
     lib = build_library(info, intr, spec, distances, progress=progress)
     _save(lib, folder, key)
+    status(
+        f"LINE-2D templates of {info.name}: {len(lib)} built in {lib.build_s:.0f} s -> {shown_path(folder)}"
+    )
     return lib

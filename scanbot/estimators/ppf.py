@@ -18,6 +18,7 @@ Parameters: the scenario's ``estimators.ppf`` (scanbot.config.PPFSpec).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +31,7 @@ from scanbot.geometry.se3 import make_T, norms, project_to_so3, rotation_distanc
 from scanbot.io import atomic_path, cache_dir, digest
 from scanbot.lazy import lazy_module
 from scanbot.perception.views import ObjectCloud
+from scanbot.progress import shown_path, status
 
 o3d = lazy_module("open3d")  # imported on first use
 
@@ -138,18 +140,30 @@ def train(model: ModelCloud, params: PPFSpec) -> PPFModel:
 
 
 def _cache_path(model: ModelCloud, params: PPFSpec) -> tuple[Path, str]:
-    key = digest({"model": model.info.file_hash(), "table": params.table_key(), "format": TABLE_FORMAT})
-    return cache_dir() / "ppf" / f"{model.info.name}-{key}.npz", key
+    # the mesh's content and the diameter the table is cut at, not the model's name: the same
+    # mesh under another name (a BOP export's obj_000002) reuses the table
+    key = digest(
+        {
+            "model": model.info.file_hash(),
+            "diameter_nm": round(float(model.info.diameter_m) * 1e9),
+            "table": params.table_key(),
+            "format": TABLE_FORMAT,
+        }
+    )
+    return cache_dir() / "ppf" / f"{key}.npz", key
 
 
 def load_or_train(model: ModelCloud, params: PPFSpec) -> tuple[PPFModel, bool]:
     """The cached table for this model file and parameters, else a freshly trained (and stored)
-    one. A stale or corrupt file is rebuilt, never used. Returns (model, came_from_cache)."""
+    one. A stale or corrupt file is rebuilt, never used. Returns (model, came_from_cache); a
+    status line says which, and where the table is."""
     path, key = _cache_path(model, params)
+    name = model.info.name
     if path.is_file():
         try:
             with np.load(path) as z:
                 if str(z["digest"]) == key:
+                    status(f"PPF table of {name}: reused from {shown_path(path)}", once=True)
                     return PPFModel(
                         params=params,
                         points=z["points"],
@@ -163,7 +177,10 @@ def load_or_train(model: ModelCloud, params: PPFSpec) -> tuple[PPFModel, bool]:
                     ), True
         except (OSError, ValueError, KeyError):
             pass  # corrupt: rebuild below
+    status(f"PPF table of {name}: training (first use of this mesh and these table parameters)")
+    t0 = time.perf_counter()
     ppf = train(model, params)
+    train_s = time.perf_counter() - t0
     with atomic_path(path, suffix=".npz") as tmp:
         np.savez(
             tmp,
@@ -177,6 +194,7 @@ def load_or_train(model: ModelCloud, params: PPFSpec) -> tuple[PPFModel, bool]:
             dist_step=ppf.dist_step,
             max_dist=ppf.max_dist,
         )
+    status(f"PPF table of {name}: trained in {train_s:.1f} s -> {shown_path(path)}")
     return ppf, False
 
 

@@ -31,7 +31,7 @@ DISTINCT_FRACTION = 0.02
 # The model's 6D tree: ICP's queries of a wrong candidate lie ~15 mm off the surface in 6D (its
 # normals disagree), where a search visits many leaves; large leaves split at the sliding
 # midpoint answer the run's query mix a third faster than scipy's defaults (leafsize 16, median
-# splits, compacted), with the same nearest neighbours (scripts/bench_icp_tree.py)
+# splits, compacted), with the same nearest neighbours (scripts/bench/bench_icp_tree.py)
 TREE_OPTIONS = {"leafsize": 64, "balanced_tree": False, "compact_nodes": False}
 
 

@@ -33,6 +33,7 @@ from scanbot.config import scenario_from_dict
 from scanbot.experiments.plan import Sweep, plan_tasks, safe_label, trial_path
 from scanbot.io import atomic_path, claim_dir, read_json, write_json
 from scanbot.models import get_model
+from scanbot.progress import status
 from scanbot.stages.results import NO_ERRORS, reference_frame
 from scanbot.stages.scan import capture_scan
 
@@ -82,6 +83,10 @@ def export_experiment(
     models = {name: get_model(name) for name in names}
     summary = ExportSummary(out_dir, dataset, 0, names)
     scenes, targets = [], []
+    status(
+        f"an experiment keeps no images: simulating the scans of its {len(tasks)} trials again "
+        "(the same seeds give the same frames; checked against each trial's ground truth)"
+    )
     with atomic_path(out_dir) as tmp:
         write_models(tmp / "models", models.values())
         for scene_id, task in enumerate(tqdm(tasks, desc="export", unit="trial", disable=not progress)):

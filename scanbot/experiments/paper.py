@@ -1,6 +1,6 @@
 """The paper's Table 2 beside the simulator's: per object and pooled over the four objects, the
 symmetry-aware deviation and the paper's plain eq. 3, and the ratio simulator / paper per cell
-(scripts/reproduce_table2.py --preset realistic writes it to docs/results_realistic.md)."""
+(scripts/docs/reproduce_table2.py --preset realistic writes it to docs/results_realistic.md)."""
 
 from __future__ import annotations
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 from scanbot.estimators import Estimate, EstimatorContext, model_cloud
 from scanbot.models import get_model
 from scanbot.perception.views import ObjectCloud, ViewSource
+from scanbot.progress import set_quiet
 from scanbot.sim.scan import Frame
 
 _STATE: dict = {}  # this process's estimators and views (set by ``configure``)
@@ -26,6 +27,7 @@ def configure(estimator_classes, strategy_classes, setup, model_name, models_dir
     source. ``strategy_classes`` are only unpickled: that imports their modules, whose
     decorators register them. Should it fail, every later task fails with its error."""
     del strategy_classes
+    set_quiet(True)  # the main process built the same estimators first and said what it reused
     try:
         model = model_cloud(get_model(model_name, models_dir), setup.estimation.model_spacing_m)
         context = EstimatorContext(intrinsics, setup.standoff_m)

@@ -93,31 +93,48 @@ def coarse_errors(T_base_obj_coarse: np.ndarray | None, truth: Truth) -> dict:
     return {"rot_err_deg": float(np.degrees(rot_rad)), "trans_err_mm": float(trans_m * 1000)}
 
 
+TABLE_LEGEND = """\
+time ms: the row's own computation. views ms: the per-view estimates it builds on (one per keyframe,
+  or per frame for LINE-2D), summed; not counted in time ms.
+success: MSSD < 0.1 x the object's diameter.
+coarse deg / mm: the errors before ICP refinement (a fusion: the strategy over the pre-ICP poses)."""
+
+
 def results_table(payload: dict) -> str:
-    """The printed summary: one row per estimator and mode, fusion strategies as +name."""
+    """The printed summary: one row per estimator and mode, fusion strategies as +name, and a
+    legend of the columns. A multi-view estimate made by fusing the views (LINE-2D's RANSAC)
+    shows its fusion time apart from the views' time, as the fusion rows do."""
     head = (
-        f"{'estimator':<10}{'mode':<8}{'rot err deg':>12}{'trans err mm':>14}{'ADD-S mm':>10}"
-        f"{'success':>9}{'time ms':>9}{'coarse deg':>12}{'coarse mm':>11}"
+        f"{'estimator':<10}{'mode':<10}{'rot err deg':>12}{'trans err mm':>13}{'ADD-S mm':>10}{'MSSD mm':>9}"
+        f"{'success':>8}{'time ms':>10}{'views ms':>10}{'coarse deg':>11}{'coarse mm':>10}"
     )
     rows = [head, "-" * len(head)]
+    timings = payload.get("timings") or {}
     for name, modes in payload["estimators"].items():
+        views_s = timings.get(f"{name}_view_s_sum")
         flat = {k: v for k, v in modes.items() if k != "fusion"}
         flat.update({f"+{k}": v for k, v in modes.get("fusion", {}).items()})
         for mode, r in flat.items():
             if r["T_base_obj"] is None:
-                rows.append(f"{name:<10}{mode:<8}  no estimate: {r['no_estimate_reason']}")
+                rows.append(f"{name:<10}{mode:<10}  no estimate: {r['no_estimate_reason']}")
                 continue
+            own_s, over_s = r["time_s"], None
+            fused = mode.startswith("+") or (mode == "multi" and "views" in r)
+            if fused and views_s is not None:
+                over_s = views_s
+                own_s = r["time_s"] - views_s if mode == "multi" else r["time_s"]
             coarse = r.get("coarse") or {}
             rows.append(
-                f"{name:<10}{mode:<8}{r['rot_err_deg']:>12.3f}{r['trans_err_mm']:>14.3f}{r['add_s_mm']:>10.3f}"
-                f"{'yes' if r['success'] else 'no':>9}{r['time_s'] * 1000:>9.1f}"
-                f"{_number(coarse.get('rot_err_deg'), 12)}{_number(coarse.get('trans_err_mm'), 11)}"
+                f"{name:<10}{mode:<10}{r['rot_err_deg']:>12.3f}{r['trans_err_mm']:>13.3f}{r['add_s_mm']:>10.3f}"
+                f"{_number(r.get('mssd_mm'), 9)}{'yes' if r['success'] else 'no':>8}{own_s * 1000:>10.1f}"
+                f"{_number(None if over_s is None else over_s * 1000, 10, 0)}"
+                f"{_number(coarse.get('rot_err_deg'), 11)}{_number(coarse.get('trans_err_mm'), 10)}"
             )
-    return "\n".join(rows)
+    return "\n".join([*rows, "", TABLE_LEGEND])
 
 
-def _number(value: float | None, width: int) -> str:
-    return f"{'-':>{width}}" if value is None else f"{value:>{width}.3f}"
+def _number(value: float | None, width: int, digits: int = 3) -> str:
+    return f"{'-':>{width}}" if value is None else f"{value:>{width}.{digits}f}"
 
 
 def reference_frame(scan, estimation: EstimationSpec) -> int:

@@ -4,9 +4,9 @@ Spawning it takes a few milliseconds; its imports (numpy, SciPy, OpenCV, Open3D,
 estimators: 1.5-2 s of one core) then run while the command imports its own modules and checks
 its inputs, when the second core would be idle. The command configures it for its model later
 (``Workers.start_process``). This module imports nothing heavy, so a command can spawn before
-its own imports: ``scanbot run`` spawns first thing (the default run: medians 15.04 -> 14.29 s
-and 17.42 -> 16.13 s in two sets of six rounds taken in turn, no change in a noisier third;
-README, fourth session).
+its own imports: ``scanbot run`` spawns first thing (the default run, taken in turn with and
+without: medians 15.04 -> 14.29 s and 17.42 -> 16.13 s in two sets of six rounds, no change in a
+noisier third; scripts/bench/bench_interleaved.py).
 """
 
 from __future__ import annotations

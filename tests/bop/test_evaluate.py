@@ -107,3 +107,51 @@ def test_an_empty_or_missing_csv_is_refused(exported, tmp_path, capsys):
     assert "holds no estimates" in capsys.readouterr().err
     assert main(["evaluate", str(run), "--bop-results", str(tmp_path / "none.csv")]) == 2
     assert "none.csv does not exist" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "first_line",
+    [None, "scene_id,im_id,obj_id,score,R,t", "scene_id;im_id;obj_id;score;R;t;time"],
+    ids=["no-header", "short-header", "semicolons"],
+)
+def test_a_csv_without_the_bop19_header_is_refused_naming_it(exported, tmp_path, capsys, first_line):
+    run, _ = exported
+    row, _ = good_row(run)
+    csv = tmp_path / "x.csv"
+    lines = [",".join(row)] if first_line is None else [first_line, ",".join(row)]
+    csv.write_text("\n".join(lines) + "\n")
+    assert main(["evaluate", str(run), "--bop-results", str(csv), "--out", str(tmp_path / "ev")]) == 2
+    err = capsys.readouterr().err
+    assert "x.csv:1 is '" in err and "not the BOP19 header" in err
+    assert f"must start with the line '{HEADER}'" in err and "Traceback" not in err
+    assert not (tmp_path / "ev").exists()
+    # the header with a byte-order mark or spaces after the commas is the header
+    csv.write_text("\ufeff" + HEADER.replace(",", ", ") + "\n" + ",".join(row) + "\n")
+    assert main(["evaluate", str(run), "--bop-results", str(csv), "--out", str(tmp_path / "ev")]) == 0
+    capsys.readouterr()
+
+
+def test_a_run_directory_keeps_its_evaluation_when_run_again(exported, tmp_path, capsys):
+    """docs/bop.md's order: run, evaluate (into RUN_DIR/evaluation/ by default), run again."""
+    import shutil
+
+    from tests.test_cli import SMALL_RUN, write_scenario
+
+    source, bop = exported
+    run = tmp_path / "run"
+    shutil.copytree(source, run)
+    shutil.rmtree(run / "evaluation", ignore_errors=True)  # another test's, in the shared run
+    csv = bop / "results" / "ppf-multi_tiny-test.csv"
+    assert main(["evaluate", str(run), "--bop-results", str(csv)]) == 0
+    evaluation = run / "evaluation" / "ppf-multi_tiny-test" / "evaluation.json"
+    kept = evaluation.read_bytes()
+    before = json.loads((run / "results.json").read_text())
+    argv = ["run", str(write_scenario(tmp_path, SMALL_RUN)), "--out", str(run), "--estimators", "ppf"]
+    assert main([*argv, "--fusion", "none", "--quiet"]) == 0, capsys.readouterr().err
+    assert evaluation.read_bytes() == kept
+    after = json.loads((run / "results.json").read_text())
+    assert after["estimators"]["ppf"]["multi"]["T_base_obj"] == before["estimators"]["ppf"]["multi"]["T_base_obj"]
+    # anything else in it is still refused
+    (run / "notes.txt").write_text("mine")
+    assert main([*argv, "--quiet"]) == 2
+    assert "holds files that are not a run's (notes.txt)" in capsys.readouterr().err

@@ -95,7 +95,7 @@ def test_view_directions_keep_a_vertex_exactly_at_the_minimum_elevation_and_none
             assert np.all(kept >= limit - 1e-6)
 
 
-def test_building_shows_a_progress_bar_and_times_itself_and_the_cache_keeps_the_time(capsys):
+def test_building_shows_a_progress_bar_and_times_itself_and_the_cache_keeps_the_time(capsys, status_lines):
     import time
 
     info = get_model("pvc_elbow")
@@ -108,14 +108,15 @@ def test_building_shows_a_progress_bar_and_times_itself_and_the_cache_keeps_the_
     assert 0.0 < built.build_s <= elapsed
     loaded = load_or_build_library(info, INTR, spec, (0.45,), progress=True)
     assert loaded.from_cache and loaded.build_s == built.build_s
-    assert capsys.readouterr().err == ""  # nothing to build, no bar
+    # nothing to build, no bar: one status line saying where the library came from
+    assert capsys.readouterr().err.startswith("scanbot: LINE-2D templates of pvc_elbow: 8 reused from ")
 
 
 def test_a_cache_whose_masks_do_not_add_up_is_rebuilt(cache, capsys):
     info = get_model("pvc_elbow")
     spec = Line2DSpec(subdivisions=0, min_elevation_deg=20.0, inplane_step_deg=180.0)
     built = load_or_build_library(info, INTR, spec, (0.45,), progress=False)
-    assert capsys.readouterr().err == ""  # no bar when told so
+    assert "view/s" not in capsys.readouterr().err  # no bar when told so
     meta = next((cache / "line2d").iterdir()) / "meta.npz"
     with np.load(meta) as z:
         fields = {k: z[k] for k in z.files}
@@ -123,3 +124,41 @@ def test_a_cache_whose_masks_do_not_add_up_is_rebuilt(cache, capsys):
     np.savez_compressed(meta, **fields)
     rebuilt = load_or_build_library(info, INTR, spec, (0.45,), progress=False)
     assert not rebuilt.from_cache and len(rebuilt.masks) == len(rebuilt) == len(built)
+
+
+def catalogue(folder, entries: dict[str, str]):
+    """A catalogue in ``folder``: each name an entry of the repository's catalogue (its mesh
+    copied under the new name)."""
+    import json
+    import shutil
+
+    from scanbot.models import models_dir
+
+    folder.mkdir()
+    source = json.loads((models_dir() / "models_info.json").read_text())
+    info = {}
+    for k, (name, of) in enumerate(entries.items(), start=1):
+        shutil.copyfile(models_dir() / source[of]["file"], folder / f"{name}.ply")
+        info[name] = {**source[of], "obj_id": k, "file": f"{name}.ply"}
+    (folder / "models_info.json").write_text(json.dumps(info))
+    return folder
+
+
+def test_the_library_is_keyed_by_the_mesh_not_its_name(cache, tmp_path, status_lines, capsys):
+    from scanbot.bop.export import write_models
+
+    spec = Line2DSpec(subdivisions=0, min_elevation_deg=20.0, inplane_step_deg=180.0)
+    built = load_or_build_library(get_model("pvc_elbow"), INTR, spec, (0.45,), progress=False)
+    assert "LINE-2D templates of pvc_elbow: rendering" in capsys.readouterr().err
+    # the same mesh as a BOP export writes it (obj_000001.ply), and under a name of the user's
+    write_models(tmp_path / "bop_models", [get_model("pvc_elbow")])
+    renamed = catalogue(tmp_path / "mine", {"my_elbow": "pvc_elbow", "other": "pvc_tee"})
+    for info in (get_model("obj_000001", tmp_path / "bop_models"), get_model("my_elbow", renamed)):
+        again = load_or_build_library(info, INTR, spec, (0.45,), progress=False)
+        assert again.from_cache and np.array_equal(again.R_cam_obj, built.R_cam_obj)
+        assert f"LINE-2D templates of {info.name}: {len(built)} reused from" in capsys.readouterr().err
+    assert len(list((cache / "line2d").iterdir())) == 1
+    # another mesh under a name used before is built anew
+    swapped = catalogue(tmp_path / "swapped", {"my_elbow": "pvc_tee"})
+    other = load_or_build_library(get_model("my_elbow", swapped), INTR, spec, (0.45,), progress=False)
+    assert not other.from_cache and len(list((cache / "line2d").iterdir())) == 2

@@ -228,3 +228,17 @@ def test_votes_equal_the_textbook_accumulation():
         R = R_scene[ref].T @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]) @ table.R_align[mr]
         assert np.array_equal(T_got[:3, :3], R)
         assert np.array_equal(T_got[:3, 3], points[ref] - R @ table.points[mr])
+
+
+def test_the_table_is_keyed_by_the_mesh_not_its_name(cache, tmp_path, status_lines, capsys):
+    from tests.estimators.test_line2d_library import catalogue
+
+    first, cached = load_or_train(model_cloud(get_model("pvc_elbow")), PPFSpec())
+    err = capsys.readouterr().err
+    assert not cached and "PPF table of pvc_elbow: training" in err and "trained in" in err
+    renamed = catalogue(tmp_path / "mine", {"my_elbow": "pvc_elbow", "swapped_tee": "pvc_tee"})
+    again, cached = load_or_train(model_cloud(get_model("my_elbow", renamed)), PPFSpec())
+    assert cached and np.array_equal(again.keys, first.keys)
+    assert "PPF table of my_elbow: reused from" in capsys.readouterr().err
+    _, cached = load_or_train(model_cloud(get_model("swapped_tee", renamed)), PPFSpec())
+    assert not cached and len(list((cache / "ppf").glob("*.npz"))) == 2

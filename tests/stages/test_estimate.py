@@ -100,7 +100,7 @@ def test_single_view_is_one_of_the_per_view_estimates(scanned):
 def test_threads_and_the_worker_process_give_the_sequential_results_bit_for_bit(scanned):
     """Every estimator, single and multi view, and every fusion: inline, on two threads, and with
     the GIL-bound ones in the worker process (which the main process helps at the end)."""
-    from scripts.diff_results import differences
+    from scripts.check.diff_results import differences
 
     scenario, scan, rec = scanned
 

@@ -1,0 +1,157 @@
+"""The ``scanbot`` command's arguments: every command, option and help text (scanbot.cli runs
+them). Imports nothing heavy, so ``scanbot --help`` and ``--version`` answer at once."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def _version() -> str:
+    from scanbot import __version__
+
+    return __version__
+
+
+def _scenario_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", type=Path, help="scenario YAML, e.g. scenes/default.yaml")
+    p.add_argument(
+        "--set",
+        dest="settings",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. --set estimators.ppf.angle_bins=24 (repeatable)",
+    )
+    p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="scanbot", description="Simulated eye-in-hand scans and pose estimation."
+    )
+    parser.add_argument("--version", action="version", version=f"scanbot {_version()}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    rerun = {"type": Path, "default": None, "metavar": "FILE.rrd", "help": "also write a Rerun recording"}
+    all_frames = {
+        "action": "store_true",
+        "help": "record depth and masks on every frame, not only on the keyframes (a larger file)",
+    }
+    quiet = {"action": "store_true", "help": "no progress bars and no status lines (errors still print)"}
+    use_scan = {
+        "action": "store_true",
+        "help": "run a --scan made with other scan settings (object, seed, camera, noise, ...) under its own "
+        "settings, name and seed, and report them (default: such a scan is refused, naming the differences)",
+    }
+
+    scan = sub.add_parser("scan", help="simulate the pre-scan and write its frames")
+    _scenario_arguments(scan)
+    scan.add_argument("--out", type=Path, required=True, help="output directory for the scan")
+    scan.add_argument("--rerun", **rerun)
+    scan.add_argument("--rerun-all-frames", **all_frames)
+    scan.add_argument("--quiet", **quiet)
+
+    cal = sub.add_parser("calibrate", help="hand-eye calibration from a simulated ChArUco board")
+    _scenario_arguments(cal)
+    cal.add_argument("--out", type=Path, required=True, help="output directory (handeye.json)")
+    cal.add_argument(
+        "--method", default=None, help="tsai, park, horaud, andreff or daniilidis (default: scenario's)"
+    )
+    cal.add_argument("--rerun", **rerun)
+    cal.add_argument("--quiet", **quiet)
+
+    rec = sub.add_parser("reconstruct", help="calibrate, scan and fuse the keyframes into one object cloud")
+    _scenario_arguments(rec)
+    rec.add_argument("--out", type=Path, required=True, help="output directory (reconstruction.ply/.json)")
+    scan_help = (
+        "an existing scan: a scanbot scan directory or a BOP scene (DATASET/test/000000); default: scan now"
+    )
+    obj_help = "the target object of a BOP scene (default: its one target in test_targets_bop19.json)"
+    rec.add_argument("--scan", type=Path, default=None, help=scan_help)
+    rec.add_argument("--obj-id", type=int, default=None, help=obj_help)
+    rec.add_argument("--handeye", type=Path, default=None, help="a handeye.json (default: calibrate, cached)")
+    rec.add_argument("--rerun", **rerun)
+    rec.add_argument("--use-scan-settings", **use_scan)
+    rec.add_argument("--rerun-all-frames", **all_frames)
+    rec.add_argument("--quiet", **quiet)
+
+    run = sub.add_parser(
+        "run", help="the main job: calibrate, scan, reconstruct, estimate (single and multi view)"
+    )
+    _scenario_arguments(run)
+    run.add_argument("--out", type=Path, required=True, help="output directory (results.json and the stages)")
+    run.add_argument("--scan", type=Path, default=None, help=scan_help)
+    run.add_argument("--obj-id", type=int, default=None, help=obj_help)
+    run.add_argument(
+        "--estimators", default=None, help="comma-separated, e.g. pca,ppf (default: the scenario's)"
+    )
+    run.add_argument(
+        "--fusion",
+        default=None,
+        help="comma-separated: ransac,mpape,particle,hmm,mhmm, or none (default: all)",
+    )
+    run.add_argument("--rerun", **rerun)
+    run.add_argument("--use-scan-settings", **use_scan)
+    run.add_argument("--rerun-all-frames", **all_frames)
+    run.add_argument("--quiet", **quiet)
+
+    cmp = sub.add_parser(
+        "compare", help="repeated trials: the paper's Table 2 and Fig. 7, ground-truth statistics, sweeps"
+    )
+    cmp.add_argument(
+        "scenarios", type=Path, nargs="+", metavar="SCENARIO", help="one or more scenario YAML files"
+    )
+    cmp.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a key in every scenario (repeatable)")  # fmt: skip
+    cmp.add_argument(
+        "--seed", type=int, default=None,
+        help="the first trial's seed in every scenario (trial k uses seed + k; default: each scenario's seed)",
+    )  # fmt: skip
+    cmp.add_argument("--trials", type=int, required=True, help="trials per scenario (and sweep value)")
+    cmp.add_argument("--out", type=Path, required=True, help="experiment directory (resumable)")
+    cmp.add_argument(
+        "--workers", type=int, default=2, help="trials run side by side, one process each (default: 2)"
+    )
+    cmp.add_argument("--executor", default="local", help="local (a process pool, the default) or ray")
+    cmp.add_argument(
+        "--sweep",
+        default=None,
+        metavar="KEY=V1,V2,...",
+        help="one key over several values, each a variant of every scenario, e.g. encoders.latency_s=0,0.01,0.02",
+    )
+    cmp.add_argument("--estimators", default=None, help="comma-separated (default: the scenario's)")
+    cmp.add_argument(
+        "--fusion", default=None, help="comma-separated fusion strategies, or none (default: all)"
+    )
+    cmp.add_argument(
+        "--bop-results", type=Path, action="append", default=[], metavar="FILE.csv",
+        help="an external method's BOP19 results on --bop-dataset (repeatable): rows of the summary",
+    )  # fmt: skip
+    cmp.add_argument(
+        "--bop-dataset", type=Path, default=None, help="the `scanbot export-bop` of this experiment"
+    )
+    cmp.add_argument("--quiet", **quiet)
+
+    bop = sub.add_parser(
+        "export-bop", help="write a scan, a run (with BOP19 result CSVs) or an experiment as a BOP dataset"
+    )
+    bop.add_argument(
+        "run_dir", type=Path, help="the --out of `scanbot scan`, `scanbot run` or `scanbot compare`"
+    )
+    bop.add_argument("--out", type=Path, required=True, help="the BOP dataset's directory")
+    bop.add_argument("--dataset", default=None, help="dataset name in the CSV names (default: scanbot)")
+    bop.add_argument("--quiet", action="store_true", help="no progress bar (an experiment's trials)")
+
+    ev = sub.add_parser(
+        "evaluate", help="score an external method's BOP19 result CSV against a run's ground truth"
+    )
+    ev.add_argument("run_dir", type=Path, help="the --out of `scanbot scan` or `scanbot run`")
+    ev.add_argument("--bop-results", type=Path, required=True, metavar="FILE.csv", help="BOP19 results")
+    ev.add_argument(
+        "--out", type=Path, default=None,
+        help="where evaluation.json goes (default: RUN_DIR/evaluation/CSV_NAME; a re-run of RUN_DIR keeps it)",
+    )  # fmt: skip
+
+    cfg = sub.add_parser("config", help="print the resolved scenario (every key with its value) as YAML")
+    _scenario_arguments(cfg)
+    return parser
