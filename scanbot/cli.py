@@ -183,6 +183,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         fusion=fusion,
         bop_results=args.bop_results,
         bop_dataset=args.bop_dataset,
+        share=not args.no_cache,
     )
     print(table)
     print(f"-> {args.out / 'summary.csv'}, {args.out / 'table.md'}")

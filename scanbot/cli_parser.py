@@ -26,30 +26,48 @@ def _scenario_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
 
 
+RERUN = {"type": Path, "default": None, "metavar": "FILE.rrd", "help": "also write a Rerun recording"}
+ALL_FRAMES = {
+    "action": "store_true",
+    "help": "record depth and masks on every frame, not only on the keyframes (a larger file)",
+}
+QUIET = {"action": "store_true", "help": "no progress bars and no status lines (errors still print)"}
+
+
+def _given_scan_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of the commands that may take a scan made earlier (reconstruct, run), and
+    their recording and progress options."""
+    p.add_argument(
+        "--scan", type=Path, default=None,
+        help="an existing scan: a scanbot scan directory or a BOP scene (DATASET/test/000000); default: scan now",
+    )  # fmt: skip
+    p.add_argument(
+        "--obj-id", type=int, default=None,
+        help="the target object of a BOP scene (default: its one target in test_targets_bop19.json)",
+    )  # fmt: skip
+    p.add_argument(
+        "--use-scan-settings", action="store_true",
+        help="run a --scan made with other scan settings (object, seed, camera, noise, ...) under its own "
+        "settings, name and seed, and report them (default: such a scan is refused, naming the differences)",
+    )  # fmt: skip
+    p.add_argument("--rerun", **RERUN)
+    p.add_argument("--rerun-all-frames", **ALL_FRAMES)
+    p.add_argument("--quiet", **QUIET)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="scanbot", description="Simulated eye-in-hand scans and pose estimation."
     )
     parser.add_argument("--version", action="version", version=f"scanbot {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    rerun = {"type": Path, "default": None, "metavar": "FILE.rrd", "help": "also write a Rerun recording"}
-    all_frames = {
-        "action": "store_true",
-        "help": "record depth and masks on every frame, not only on the keyframes (a larger file)",
-    }
-    quiet = {"action": "store_true", "help": "no progress bars and no status lines (errors still print)"}
-    use_scan = {
-        "action": "store_true",
-        "help": "run a --scan made with other scan settings (object, seed, camera, noise, ...) under its own "
-        "settings, name and seed, and report them (default: such a scan is refused, naming the differences)",
-    }
 
     scan = sub.add_parser("scan", help="simulate the pre-scan and write its frames")
     _scenario_arguments(scan)
     scan.add_argument("--out", type=Path, required=True, help="output directory for the scan")
-    scan.add_argument("--rerun", **rerun)
-    scan.add_argument("--rerun-all-frames", **all_frames)
-    scan.add_argument("--quiet", **quiet)
+    scan.add_argument("--rerun", **RERUN)
+    scan.add_argument("--rerun-all-frames", **ALL_FRAMES)
+    scan.add_argument("--quiet", **QUIET)
 
     cal = sub.add_parser("calibrate", help="hand-eye calibration from a simulated ChArUco board")
     _scenario_arguments(cal)
@@ -57,31 +75,20 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument(
         "--method", default=None, help="tsai, park, horaud, andreff or daniilidis (default: scenario's)"
     )
-    cal.add_argument("--rerun", **rerun)
-    cal.add_argument("--quiet", **quiet)
+    cal.add_argument("--rerun", **RERUN)
+    cal.add_argument("--quiet", **QUIET)
 
     rec = sub.add_parser("reconstruct", help="calibrate, scan and fuse the keyframes into one object cloud")
     _scenario_arguments(rec)
     rec.add_argument("--out", type=Path, required=True, help="output directory (reconstruction.ply/.json)")
-    scan_help = (
-        "an existing scan: a scanbot scan directory or a BOP scene (DATASET/test/000000); default: scan now"
-    )
-    obj_help = "the target object of a BOP scene (default: its one target in test_targets_bop19.json)"
-    rec.add_argument("--scan", type=Path, default=None, help=scan_help)
-    rec.add_argument("--obj-id", type=int, default=None, help=obj_help)
     rec.add_argument("--handeye", type=Path, default=None, help="a handeye.json (default: calibrate, cached)")
-    rec.add_argument("--rerun", **rerun)
-    rec.add_argument("--use-scan-settings", **use_scan)
-    rec.add_argument("--rerun-all-frames", **all_frames)
-    rec.add_argument("--quiet", **quiet)
+    _given_scan_arguments(rec)
 
     run = sub.add_parser(
         "run", help="the main job: calibrate, scan, reconstruct, estimate (single and multi view)"
     )
     _scenario_arguments(run)
     run.add_argument("--out", type=Path, required=True, help="output directory (results.json and the stages)")
-    run.add_argument("--scan", type=Path, default=None, help=scan_help)
-    run.add_argument("--obj-id", type=int, default=None, help=obj_help)
     run.add_argument(
         "--estimators", default=None, help="comma-separated, e.g. pca,ppf (default: the scenario's)"
     )
@@ -90,10 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="comma-separated: ransac,mpape,particle,hmm,mhmm, or none (default: all)",
     )
-    run.add_argument("--rerun", **rerun)
-    run.add_argument("--use-scan-settings", **use_scan)
-    run.add_argument("--rerun-all-frames", **all_frames)
-    run.add_argument("--quiet", **quiet)
+    _given_scan_arguments(run)
 
     cmp = sub.add_parser(
         "compare", help="repeated trials: the paper's Table 2 and Fig. 7, ground-truth statistics, sweeps"
@@ -130,7 +134,12 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument(
         "--bop-dataset", type=Path, default=None, help="the `scanbot export-bop` of this experiment"
     )
-    cmp.add_argument("--quiet", **quiet)
+    cmp.add_argument(
+        "--no-cache", action="store_true",
+        help="every trial computes every stage itself (default: the trials of one seed share the scan, the "
+        "reconstruction and the estimators a sweep leaves unchanged; the results are the same)",
+    )  # fmt: skip
+    cmp.add_argument("--quiet", **QUIET)
 
     bop = sub.add_parser(
         "export-bop", help="write a scan, a run (with BOP19 result CSVs) or an experiment as a BOP dataset"

@@ -382,18 +382,19 @@ def test_version_and_every_option_has_help(capsys):
         assert not reads_scenario or {"settings", "seed"} <= has, f"{name} lacks --set or --seed"
 
 
-def test_compare_seed_is_the_first_trials_seed(tmp_path, monkeypatch, capsys):
+def test_compare_seed_is_the_first_trials_seed_and_no_cache_shares_nothing(tmp_path, monkeypatch, capsys):
     import scanbot.experiments.compare as compare
 
     seen = {}
 
     def fake_run_compare(scenarios, out_dir, **kwargs):
         seen["seeds"] = [s.seed for s in scenarios]
+        seen["share"] = kwargs["share"]
         return [], "table"
 
     monkeypatch.setattr(compare, "run_compare", fake_run_compare)
     scenario = write_scenario(tmp_path, TINY)
     argv = ["compare", str(scenario), str(scenario), "--trials", "2", "--out", str(tmp_path / "c")]
-    assert main([*argv, "--seed", "11"]) == 0 and seen["seeds"] == [11, 11]
-    assert main(argv) == 0 and seen["seeds"] == [TINY["seed"]] * 2
+    assert main([*argv, "--seed", "11"]) == 0 and seen["seeds"] == [11, 11] and seen["share"]
+    assert main([*argv, "--no-cache"]) == 0 and seen["seeds"] == [TINY["seed"]] * 2 and not seen["share"]
     capsys.readouterr()

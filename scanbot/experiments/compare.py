@@ -11,10 +11,11 @@ from scanbot.estimators import parse_estimator_list
 from scanbot.experiments import report
 from scanbot.experiments.bop import add_external, judge_external, read_external
 from scanbot.experiments.plan import parse_sweep, plan_tasks, prepare_output, safe_label
-from scanbot.experiments.runner import run_tasks
+from scanbot.experiments.runner import reuse_line, run_tasks
 from scanbot.experiments.statistics import summarize
-from scanbot.io import write_text
+from scanbot.io import write_json, write_text
 from scanbot.models import check_models
+from scanbot.progress import status
 from scanbot.stages.calibrate import ensure_handeye
 
 
@@ -31,9 +32,12 @@ def run_compare(
     fusion: list[str] | None = None,
     bop_results: list[Path] | None = None,
     bop_dataset: Path | None = None,
+    share: bool = True,
 ) -> tuple[list[dict], str]:
     """Returns the summary rows and the markdown table. ``bop_results``: external methods' BOP19
-    CSVs on ``bop_dataset`` (this experiment's ``export-bop``), added as rows (scanbot.experiments.bop)."""
+    CSVs on ``bop_dataset`` (this experiment's ``export-bop``), added as rows (scanbot.experiments.bop).
+    ``share``: trials of one seed share the stages their variants have in common
+    (scanbot.experiments.shared); off, every trial computes everything (the same results)."""
     if trials < 1:
         raise ScanbotError(f"--trials must be at least 1, got {trials}")
     if workers < 1:
@@ -60,7 +64,11 @@ def run_compare(
             path = out_dir / "calibration" / safe_label(task["label"]) / "handeye.json"
             handeyes[task["label"]], _ = ensure_handeye(base, path, relative_to=out_dir)
         task["handeye"] = handeyes[task["label"]]
-    results = run_tasks(tasks, out_dir, workers=workers, executor=executor, progress=progress)
+    results, reuse = run_tasks(
+        tasks, out_dir, workers=workers, executor=executor, progress=progress, share=share
+    )
+    write_json(out_dir / "experiment.json", {**config, "last_run": {"stages": reuse}})
+    status(reuse_line(reuse))
     if external:
         add_external(results, judge_external(external, bop_dataset, tasks), out_dir)
     rows = summarize(results)

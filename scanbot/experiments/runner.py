@@ -18,11 +18,13 @@ from tqdm import tqdm
 from scanbot.config import scenario_from_dict, with_setting
 from scanbot.errors import ScanbotError
 from scanbot.experiments.plan import trial_path
+from scanbot.experiments.shared import estimator_key, trial_groups
 from scanbot.io import write_json
 from scanbot.stages.estimate import EstimationSetup, estimate_all
 from scanbot.stages.reconstruct import reconstruct_scan
 from scanbot.stages.scan import capture_scan
 
+REPORT_KEYS = ("points", "mean_surface_distance_mm", "p95_surface_distance_mm", "completeness_2mm")
 ENTRY_KEYS = (
     "T_base_obj",
     "rot_err_deg",
@@ -39,44 +41,79 @@ ENTRY_KEYS = (
 
 def run_trial(task: dict) -> dict:
     """Run one trial; never raises: a crash is returned as a failure with its error and seed."""
+    return run_group([task])[0]
+
+
+def run_group(tasks: list[dict]) -> list[dict]:
+    """Run trials that share their scan and reconstruction (scanbot.experiments.shared: one
+    upstream key): those once, then each trial's estimators, each estimator's entries computed
+    once per estimator key and reused by the later trials whose key is the same. Never raises: a
+    crash is returned as the failure of the trials it hit, with its error and seed. Each result
+    says which of its stages were reused (``reused``)."""
     t0 = time.perf_counter()
     try:
-        scenario = scenario_from_dict(task["scenario"], source=task["label"])
-        if "estimation_processes" in task:
-            scenario = with_setting(scenario, "estimation.processes", task["estimation_processes"])
+        scenario = _scenario(tasks[0])
         scan = capture_scan(scenario)
         rec = reconstruct_scan(
             scan,
-            task["handeye"],
+            tasks[0]["handeye"],
             calibration=scenario.calibration,
             segmentation=scenario.segmentation,
             reconstruction=scenario.reconstruction,
             handeye_source="experiment",
         )
-        results = estimate_all(
-            scan, rec, EstimationSetup.of(scenario), names=list(task["estimators"]), fusion=task.get("fusion")
-        )
-        return {
-            **_task_id(task),
-            "failed": False,
-            "wall_s": time.perf_counter() - t0,
-            "estimators": {name: flatten(modes) for name, modes in results.items()},
-            "model": scan.target["model"],
-            "image_width": scan.intrinsics.width,
-            "reconstruction": {
-                k: rec.report[k]
-                for k in ("points", "mean_surface_distance_mm", "p95_surface_distance_mm", "completeness_2mm")
-            },
-            "T_base_obj_gt": scan.target["T_base_obj_gt"],
-        }
     except Exception as exc:  # noqa: BLE001 - recorded, the experiment goes on
-        return {
-            **_task_id(task),
-            "failed": True,
-            "wall_s": time.perf_counter() - t0,
-            "error": f"{type(exc).__name__}: {exc}",
-            "traceback": traceback.format_exc(limit=8),
-        }
+        return [_failure(task, exc, time.perf_counter() - t0) for task in tasks]
+    shared_s = time.perf_counter() - t0
+    entries: dict[str, dict] = {}  # estimator key -> that estimator's entries
+    out = []
+    for k, task in enumerate(tasks):
+        t1 = time.perf_counter()
+        try:
+            scenario = _scenario(task)
+            setup = EstimationSetup.of(scenario)
+            keys = {name: estimator_key(task, name) for name in task["estimators"]}
+            reused = [name for name, key in keys.items() if key in entries]
+            missing = [name for name in task["estimators"] if name not in reused]
+            if missing:  # in one estimation, as a trial alone runs them (the same entries: tested)
+                fresh = estimate_all(scan, rec, setup, names=missing, fusion=task.get("fusion"))
+                entries.update({keys[name]: fresh[name] for name in missing})
+            results = {name: entries[keys[name]] for name in task["estimators"]}
+        except Exception as exc:  # noqa: BLE001 - recorded, the experiment goes on
+            out.append(_failure(task, exc, time.perf_counter() - t1 + (shared_s if k == 0 else 0.0)))
+            continue
+        out.append(
+            {
+                **_task_id(task),
+                "failed": False,
+                # the trial's own time: the shared stages count for the trial that computed them
+                "wall_s": time.perf_counter() - t1 + (shared_s if k == 0 else 0.0),
+                "reused": {"scan": k > 0, "reconstruction": k > 0, "estimators": reused},
+                "estimators": {name: flatten(modes) for name, modes in results.items()},
+                "model": scan.target["model"],
+                "image_width": scan.intrinsics.width,
+                "reconstruction": {key: rec.report[key] for key in REPORT_KEYS},
+                "T_base_obj_gt": scan.target["T_base_obj_gt"],
+            }
+        )
+    return out
+
+
+def _scenario(task: dict):
+    scenario = scenario_from_dict(task["scenario"], source=task["label"])
+    if "estimation_processes" in task:
+        scenario = with_setting(scenario, "estimation.processes", task["estimation_processes"])
+    return scenario
+
+
+def _failure(task: dict, exc: Exception, wall_s: float) -> dict:
+    return {
+        **_task_id(task),
+        "failed": True,
+        "wall_s": wall_s,
+        "error": f"{type(exc).__name__}: {exc}",
+        "traceback": traceback.format_exc(limit=8),
+    }
 
 
 def flatten(modes: dict) -> dict:
@@ -99,21 +136,34 @@ def _task_id(task: dict) -> dict:
 
 
 def run_tasks(
-    tasks: list[dict], out_dir: Path, *, workers: int, executor: str, progress: bool = True
-) -> list[dict]:
-    """Run the tasks whose result file is missing; write each result when it arrives. Trials
-    that run side by side (in processes of their own) start no estimation worker process: the
-    cores are busy already, and each would pay its start-up."""
+    tasks: list[dict],
+    out_dir: Path,
+    *,
+    workers: int,
+    executor: str,
+    progress: bool = True,
+    share: bool = True,
+) -> tuple[list[dict], dict]:
+    """Run the tasks whose result file is missing, those sharing a scan as one group
+    (run_group; with ``share`` off, each alone); write each result when its group is done.
+    Returns every task's result and
+    what the trials run now computed and reused (reuse_summary). Groups that run side by side (in
+    processes of their own) start no estimation worker process: the cores are busy already,
+    and each would pay its start-up."""
+    ran: list[dict] = []
     todo = [t for t in tasks if not trial_path(out_dir, t).is_file()]
     if executor == "ray" or workers > 1:
         todo = [{**t, "estimation_processes": 0} for t in todo]
+    groups = trial_groups(todo) if share else [[t] for t in todo]
     bar = tqdm(
         total=len(tasks), initial=len(tasks) - len(todo), desc="trials", unit="trial", disable=not progress
     )
 
-    def store(result: dict, task: dict) -> None:
-        write_json(trial_path(out_dir, task), result)
-        bar.update(1)
+    def store(results: list[dict], group: list[dict]) -> None:
+        for result, task in zip(results, group, strict=True):
+            write_json(trial_path(out_dir, task), result)
+        ran.extend(results)
+        bar.update(len(group))
 
     if executor == "ray":
         try:
@@ -125,8 +175,8 @@ def run_tasks(
 
         ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
         try:
-            remote = ray.remote(run_trial)
-            pending = {remote.remote(t): t for t in todo}
+            remote = ray.remote(run_group)
+            pending = {remote.remote(g): g for g in groups}
             while pending:
                 done, _ = ray.wait(list(pending), num_returns=1)
                 for ref in done:
@@ -134,13 +184,38 @@ def run_tasks(
         finally:
             ray.shutdown()
     elif workers <= 1:
-        for t in todo:
-            store(run_trial(t), t)
+        for g in groups:
+            store(run_group(g), g)
     else:
         # spawn: EGL contexts do not survive fork
         with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            futures = {pool.submit(run_trial, t): t for t in todo}
+            futures = {pool.submit(run_group, g): g for g in groups}
             for future in as_completed(futures):
                 store(future.result(), futures[future])
     bar.close()
-    return [json.loads(trial_path(out_dir, t).read_text()) for t in tasks]
+    return [json.loads(trial_path(out_dir, t).read_text()) for t in tasks], reuse_summary(ran)
+
+
+def reuse_summary(results: list[dict]) -> dict:
+    """How much of the trials' work was computed and how much reused, per stage; failed
+    trials count as neither."""
+    ran = [r for r in results if not r["failed"]]
+    estimator_runs = sum(len(r["estimators"]) for r in ran)
+    estimator_reused = sum(len(r["reused"]["estimators"]) for r in ran)
+    scans_reused = sum(r["reused"]["scan"] for r in ran)
+    return {
+        "trials": len(ran),
+        "scan_and_reconstruction": {"computed": len(ran) - scans_reused, "reused": scans_reused},
+        "estimators": {"computed": estimator_runs - estimator_reused, "reused": estimator_reused},
+    }
+
+
+def reuse_line(reuse: dict) -> str:
+    """reuse_summary in one line, as compare prints it."""
+    scans, estimators = reuse["scan_and_reconstruction"], reuse["estimators"]
+    if not reuse["trials"]:
+        return "no trial ran (all were done already)"
+    return (
+        f"{reuse['trials']} trials ran: scan and reconstruction computed {scans['computed']}, reused "
+        f"{scans['reused']}; estimators computed {estimators['computed']}, reused {estimators['reused']}"
+    )

@@ -28,6 +28,7 @@ import argparse
 import importlib.util
 import json
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -137,6 +138,9 @@ def main() -> None:
             yard.append(yardstick_ms())
             runs.append(run_once(args.scenario, work / f"run{k}", env))
         yard.append(yardstick_ms())
+        # the largest process the runs had (the main process or its estimation worker), before
+        # this process computes anything of its own; children's peaks only, waited-for ones
+        peak_rss_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         alone = isolated_stage_times(work / "run0", args.scenario)
     finally:
         shutil.rmtree(work, ignore_errors=True)
@@ -154,6 +158,7 @@ def main() -> None:
     print(f"import scanbot.cli + scanbot.commands: {statistics.median(imports):.2f} s (median of 3)")
     print(f"scanbot run {args.scenario.name}: {wall:.2f} s wall (median of {', '.join(f'{w:.2f}' for w in walls)}), "
           f"{wall / render_s:.2f} x the yardstick (target <= 1.2)")  # fmt: skip
+    print(f"peak RSS of its largest process: {peak_rss_mb:.0f} MB")
     t = results["timings"]
     print("\nstage                          s")
     for key, value in t.items():
