@@ -29,6 +29,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from yardstick import yardstick_ms  # noqa: E402
+
 PAPER = ["default", "pvc_elbow", "pvc_valve", "pvc_junction_box"]
 
 
@@ -64,12 +67,16 @@ def main() -> None:
     scenes = [str(ROOT / "scenes" / f"{name}.yaml") for name in args.scenes]
     work = Path(tempfile.mkdtemp(prefix="bench_compare-"))
     try:
+        yard = [yardstick_ms()]
         wall, trials = compare(scanbot, scenes, args, work, [])
         peak = peak_rss_mb()
+        yard.append(yardstick_ms())
         if args.sweep:
             swept_wall, swept = compare(scanbot, scenes, args, work, ["--sweep", args.sweep])
+            yard.append(yardstick_ms())
     finally:
         shutil.rmtree(work, ignore_errors=True)
+    print(f"yardstick: {' -> '.join(f'{y:.1f}' for y in yard)} ms/frame (before, between and after the runs)")
     own = [t["wall_s"] for t in trials]
     failed = sum(t["failed"] for t in trials)
     print(f"scanbot compare, {len(args.scenes)} scenes x {args.trials} trials, --workers {args.workers}: "
