@@ -146,10 +146,9 @@ def run_tasks(
 ) -> tuple[list[dict], dict]:
     """Run the tasks whose result file is missing, those sharing a scan as one group
     (run_group; with ``share`` off, each alone); write each result when its group is done.
-    Returns every task's result and
-    what the trials run now computed and reused (reuse_summary). Groups that run side by side (in
-    processes of their own) start no estimation worker process: the cores are busy already,
-    and each would pay its start-up."""
+    Returns every task's result, and what the trials run now computed and reused
+    (reuse_summary). Groups that run side by side (in processes of their own) start no
+    estimation worker process: the cores are busy already, and each would pay its start-up."""
     ran: list[dict] = []
     todo = [t for t in tasks if not trial_path(out_dir, t).is_file()]
     if executor == "ray" or workers > 1:
@@ -197,25 +196,27 @@ def run_tasks(
 
 
 def reuse_summary(results: list[dict]) -> dict:
-    """How much of the trials' work was computed and how much reused, per stage; failed
-    trials count as neither."""
-    ran = [r for r in results if not r["failed"]]
-    estimator_runs = sum(len(r["estimators"]) for r in ran)
-    estimator_reused = sum(len(r["reused"]["estimators"]) for r in ran)
-    scans_reused = sum(r["reused"]["scan"] for r in ran)
+    """How much of the trials' work was computed and how much reused, per stage (of the trials
+    that succeeded; ``trials`` and ``failed`` count every trial run)."""
+    ok = [r for r in results if not r["failed"]]
+    estimator_runs = sum(len(r["estimators"]) for r in ok)
+    estimator_reused = sum(len(r["reused"]["estimators"]) for r in ok)
+    scans_reused = sum(r["reused"]["scan"] for r in ok)
     return {
-        "trials": len(ran),
-        "scan_and_reconstruction": {"computed": len(ran) - scans_reused, "reused": scans_reused},
+        "trials": len(results),
+        "failed": len(results) - len(ok),
+        "scan_and_reconstruction": {"computed": len(ok) - scans_reused, "reused": scans_reused},
         "estimators": {"computed": estimator_runs - estimator_reused, "reused": estimator_reused},
     }
 
 
 def reuse_line(reuse: dict) -> str:
     """reuse_summary in one line, as compare prints it."""
-    scans, estimators = reuse["scan_and_reconstruction"], reuse["estimators"]
     if not reuse["trials"]:
-        return "no trial ran (all were done already)"
+        return "no trial ran: each had its result already"
+    scans, estimators = reuse["scan_and_reconstruction"], reuse["estimators"]
+    failed = f" ({reuse['failed']} failed)" if reuse["failed"] else ""
     return (
-        f"{reuse['trials']} trials ran: scan and reconstruction computed {scans['computed']}, reused "
-        f"{scans['reused']}; estimators computed {estimators['computed']}, reused {estimators['reused']}"
+        f"{reuse['trials']} trials ran{failed}: scan and reconstruction computed {scans['computed']}, "
+        f"reused {scans['reused']}; estimators computed {estimators['computed']}, reused {estimators['reused']}"
     )

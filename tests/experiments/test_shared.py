@@ -141,6 +141,7 @@ def test_a_sweep_shares_the_scan_and_the_unswept_estimators_and_gives_the_unshar
     stages = json.loads((tmp_path / "shared" / "experiment.json").read_text())["last_run"]["stages"]
     assert stages == {
         "trials": 2,
+        "failed": 0,
         "scan_and_reconstruction": {"computed": 1, "reused": 1},
         "estimators": {"computed": 3, "reused": 1},
     }
