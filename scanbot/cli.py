@@ -8,8 +8,12 @@ half-written is left behind.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from scanbot.cli_parser import build_parser
@@ -237,22 +241,66 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
     print(f"warning: {message}", file=sys.stderr)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, turned into the clean-up Ctrl-C gets: temporary files removed, the estimation's
+    worker process stopped (else it would run its queued tasks on, orphaned)."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated()
+
+
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    if threading.current_thread() is not threading.main_thread():
+        yield  # only the main thread may handle signals (a script calling main() from a thread)
+        return
+    before = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, before)
+
+
+def _interrupt_in(exc: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt ``exc`` is, or was raised from or during, if any."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from scanbot.errors import ScanbotError, ScanbotWarning
     from scanbot.progress import quiet_if
 
     try:
-        with warnings.catch_warnings(), quiet_if(getattr(args, "quiet", False)):
+        with warnings.catch_warnings(), quiet_if(getattr(args, "quiet", False)), _sigterm_as_interrupt():
             warnings.simplefilter("always", ScanbotWarning)
             warnings.showwarning = _show_warning
             return COMMANDS[args.command](args)
     except ScanbotError as exc:
         print(f"scanbot: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("scanbot: interrupted; nothing was written", file=sys.stderr)
-        return 130
+    except BaseException as exc:
+        # an interrupt, also one that came in during a C extension's import, which the
+        # extension reports as its own error ("ImportError: initialization failed")
+        interrupt = _interrupt_in(exc)
+        if interrupt is None:
+            raise
+        how, code = (
+            ("SIGTERM", 128 + signal.SIGTERM) if isinstance(interrupt, Terminated) else ("Ctrl-C", 130)
+        )
+        print(
+            f"scanbot: interrupted ({how}); nothing half-written is left, and what was complete (a "
+            "calibration, a scan, an experiment's trials) is reused by the same command",
+            file=sys.stderr,
+        )
+        return code
 
 
 if __name__ == "__main__":

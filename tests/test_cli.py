@@ -398,3 +398,75 @@ def test_compare_seed_is_the_first_trials_seed_and_no_cache_shares_nothing(tmp_p
     assert main([*argv, "--seed", "11"]) == 0 and seen["seeds"] == [11, 11] and seen["share"]
     assert main([*argv, "--no-cache"]) == 0 and seen["seeds"] == [TINY["seed"]] * 2 and not seen["share"]
     capsys.readouterr()
+
+
+def _children(pid: int) -> set[int]:
+    """The live child processes of ``pid`` (Linux /proc)."""
+    out = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out |= {int(c) for c in (task / "children").read_text().split()}
+        except OSError:
+            pass
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_sigterm_stops_the_run_and_its_worker_process_and_leaves_nothing_half_written(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    scanbot = Path(sys.executable).parent / "scanbot"
+    out = tmp_path / "run"
+    argv = [str(scanbot), "run", str(write_scenario(tmp_path, SMALL_RUN)), "--out", str(out), "--quiet"]
+    env = {**os.environ, "SCANBOT_CACHE_DIR": str(tmp_path / "cache")}
+    # SIGTERM's default action in the child, whatever this process inherited (a shell may ignore it)
+    log = tmp_path / "stderr.txt"  # a file, not a pipe: an orphaned worker would hold a pipe open
+    proc = subprocess.Popen(
+        argv, stdout=subprocess.DEVNULL, stderr=log.open("w"), env=env,
+        preexec_fn=lambda: signal.signal(signal.SIGTERM, signal.SIG_DFL),
+    )  # fmt: skip
+    deadline = time.monotonic() + 60
+    while not _children(proc.pid) and time.monotonic() < deadline:  # the worker process, spawned first
+        time.sleep(0.1)
+    while not (out / "calibration").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)  # past the imports and the catalogue check: into the calibration or the scan
+    children = _children(proc.pid)
+    assert children and proc.poll() is None, (children, proc.poll())
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=60)
+    err = log.read_text()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "interrupted (SIGTERM)" in err and "Traceback" not in err
+    deadline = time.monotonic() + 10
+    while any(_alive(c) for c in children) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(c) for c in children), "a worker process outlived the run"
+    assert not (out / "results.json").exists()
+    hidden = [p for p in tmp_path.rglob(".*") if ".tmp-" in p.name]
+    assert hidden == [], hidden
+
+
+def test_an_interrupt_inside_an_import_counts_as_the_interrupt():
+    from scanbot.cli import Terminated, _interrupt_in
+
+    try:
+        try:
+            raise Terminated()
+        except Terminated as inner:
+            raise ImportError("initialization failed") from inner  # as pybind reports it
+    except ImportError as exc:
+        assert isinstance(_interrupt_in(exc), Terminated)
+    assert _interrupt_in(ValueError("x")) is None
+    loop = ValueError("a")
+    loop.__context__ = loop
+    assert _interrupt_in(loop) is None
