@@ -18,7 +18,7 @@ from scanbot.errors import ScanbotError
 from scanbot.estimators import parse_estimator_list
 from scanbot.io import atomic_path, claim_dir, claim_result_dir, digest, read_json, write_json
 from scanbot.lazy import import_open3d
-from scanbot.models import check_models
+from scanbot.models import check_models, get_model
 from scanbot.perception.views import ViewSource
 from scanbot.scan_io import ScanRecord, load_scan
 from scanbot.sim.scan import keyframe_indices
@@ -30,6 +30,7 @@ from scanbot.stages.results import results_payload
 from scanbot.stages.scan import ScanSummary, record_scan
 from scanbot.timing import Timings
 from scanbot.viz.blueprint import run_blueprint, scan_blueprint
+from scanbot.viz.framing import Framing
 from scanbot.viz.rerun_log import RerunLog, optional_recording
 from scanbot.viz.stage_log import log_recorded_scan
 
@@ -74,7 +75,7 @@ def scan(
     with optional_recording(rerun_path, "scan", scenario, all_frames=rerun_all_frames) as rlog:
         summary = record_scan(scenario, out_dir, rlog=rlog, progress=progress)
         if rlog:
-            rlog.rec.send_blueprint(scan_blueprint(summary.scan.T_base_obj_gt[:3, 3]))
+            rlog.rec.send_blueprint(scan_blueprint(_framing(summary.scan)))
         return summary
 
 
@@ -120,7 +121,7 @@ def reconstruct(
             progress=progress, use_scan_settings=use_scan_settings,
         )  # fmt: skip
         if rlog:
-            rlog.rec.send_blueprint(scan_blueprint(done.scan.T_base_obj_gt[:3, 3]))
+            rlog.rec.send_blueprint(scan_blueprint(_framing(done.scan)))
     return done.result.report, done.notes
 
 
@@ -218,9 +219,14 @@ def run(
             image = [n for n, e in estimation.estimators.items() if e.views == "frames"]
             strategies = list(dict.fromkeys(s for e in results.values() for s in e.get("fusion", {})))
             rlog.rec.send_blueprint(
-                run_blueprint(scan.T_base_obj_gt[:3, 3], list(results), image, strategies)
+                run_blueprint(Framing.of(scan, estimation.info), list(results), image, strategies)
             )
     return payload, notes
+
+
+def _framing(scan) -> Framing:
+    """What a scan's recording is framed on (its target object, cameras and robot)."""
+    return Framing.of(scan, get_model(scan.target["model"], scan.models_dir))
 
 
 def open_scan(scan_dir: Path, scenario: Scenario, *, obj_id: int | None = None):

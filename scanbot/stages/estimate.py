@@ -27,6 +27,7 @@ from scanbot.stages.estimate_pool import Workers, estimation_pool, worker_died
 from scanbot.stages.reconstruct import ReconstructionResult
 from scanbot.stages.results import Truth, coarse_errors, entry, reference_frame
 from scanbot.timing import Timings
+from scanbot.viz.framing import Framing
 from scanbot.viz.rerun_log import RerunLog
 from scanbot.viz.run_log import log_estimation
 
@@ -217,6 +218,7 @@ class Estimation:
                     truth=truth,
                     mesh=load_mesh(self.info),
                     estimator_views={n: e.views for n, e in self.estimators.items()},
+                    framing=Framing.of(scan, self.info),
                 )
         return results
 

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from scanbot.lazy import lazy_module
+from scanbot.viz.framing import UP, Eye, Framing
 from scanbot.viz.rerun_log import IMAGE
 
 rrb = lazy_module("rerun.blueprint")
@@ -13,18 +12,24 @@ rrb = lazy_module("rerun.blueprint")
 HIDDEN = ["- /world/robot/ur5/collision_geometries/**", f"- /{IMAGE}/depth"]
 
 
-def _scene_3d(
-    centre_base: np.ndarray, *, name: str, contents: list[str], lift_m: float = 0.0, zoom: float = 1.0
-):
-    """A 3D view framed on the object: the eye 0.37 m off (/ ``zoom``), above it and to the
-    robot's side, looking ``lift_m`` above the object (at the labels stacked over it)."""
-    target = np.asarray(centre_base, float) + np.array([0.0, 0.0, lift_m])
-    eye = target + np.array([-0.22, -0.22, 0.2]) / zoom
+def _scene_3d(eye: Eye, *, name: str, contents: list[str]):
+    """A 3D view that opens with the eye ``eye`` (scanbot.viz.framing)."""
     return rrb.Spatial3DView(
         name=name,
         origin="/world",
         contents=contents,
-        eye_controls=rrb.EyeControls3D(position=eye, look_target=target, eye_up=[0.0, 0.0, 1.0]),
+        eye_controls=rrb.EyeControls3D(position=eye.position, look_target=eye.target, eye_up=UP),
+    )
+
+
+def _panels(*parts):
+    """The layout with the side panels folded away (the views get the window) and the time
+    panel folded to its playback bar (the frame slider stays)."""
+    return rrb.Blueprint(
+        *parts,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline="frame", state="collapsed"),
     )
 
 
@@ -42,16 +47,14 @@ def _camera_views(overlays: list[str]) -> list:
     ]
 
 
-def scan_blueprint(centre_base: np.ndarray):
+def scan_blueprint(framing: Framing):
     """The scene in 3D beside the camera's images, on the ``frame`` timeline."""
-    return rrb.Blueprint(
+    return _panels(
         rrb.Horizontal(
-            _scene_3d(centre_base, name="scene", contents=["+ /world/**", *HIDDEN]),
+            _scene_3d(framing.scene_eye, name="scene", contents=["+ /world/**", *HIDDEN]),
             rrb.Tabs(*_camera_views([])),
             column_shares=[3, 2],
-        ),
-        rrb.TimePanel(timeline="frame"),
-        collapse_panels=False,
+        )
     )
 
 
@@ -86,7 +89,7 @@ def _plots(estimators: list[str], strategies: list[str]):
 
 
 def run_blueprint(
-    centre_base: np.ndarray,
+    framing: Framing,
     estimators: list[str],
     image_estimators: list[str],
     strategies: list[str],
@@ -95,22 +98,27 @@ def run_blueprint(
 ):
     """The 3D scene (the truth and each multi-view estimate) and the time series on the left; on
     the right the camera (RGB with every estimate's outline, depth, masks, the image estimators'
-    matches) and one 3D tab per estimator (all its estimates, its per-view candidates, its fusion
-    strategies' votes and particles), the results table and the log. Opens on the ``frame``
-    timeline. ``active``: the open tab of the camera tabs and of the estimator tabs."""
+    matches) and one tab per estimator (in 3D all its estimates, its per-view candidates, its
+    fusion strategies' votes and particles, beside the table of its estimates), the results
+    table and the log. Opens on the ``frame`` timeline. ``active``: the open tab of the camera
+    tabs and of the estimator tabs. The 3D views open framed by ``framing``."""
     per_estimator = [
-        _scene_3d(
-            centre_base,
+        rrb.Horizontal(
+            _scene_3d(
+                framing.object_eye,
+                name=name,
+                contents=[
+                    "+ /world/objects/**",
+                    "+ /world/reconstruction/model",
+                    f"+ /world/estimates/{name}/**",
+                    f"+ /world/labels/{name}/**",
+                    f"+ /world/views/{name}/**",
+                    f"+ /world/fusion/{name}/**",
+                ],
+            ),
+            rrb.TextDocumentView(name=f"{name}: estimates", origin=f"/estimates/{name}"),
+            column_shares=[3, 2],
             name=name,
-            contents=[
-                "+ /world/objects/**",
-                "+ /world/reconstruction/model",
-                f"+ /world/estimates/{name}/**",
-                f"+ /world/views/{name}/**",
-                f"+ /world/fusion/{name}/**",
-            ],
-            lift_m=0.05,  # the seven labels (one per mode) stack ~0.14 m over the object
-            zoom=0.8,
         )
         for name in estimators
     ]
@@ -123,18 +131,21 @@ def run_blueprint(
         for name in image_estimators
     ]
     scene = _scene_3d(
-        centre_base,
-        name="scene: truth and the multi-view estimates",
+        framing.scene_eye,
+        name="scene: truth and the multi-view estimates (green: success, red: failure)",
         contents=[
             "+ /world/**",
             *HIDDEN,
             "- /world/views/**",
             "- /world/fusion/**",
             "- /world/estimates/**",
+            "- /world/labels/**",
+            f"- /{IMAGE}/overlay/**",  # the image's 2D boxes and outlines, tiny in the frustum
             *[f"+ /world/estimates/{n}/multi/**" for n in estimators],
+            "+ /world/labels/scene/**",
         ],
     )
-    return rrb.Blueprint(
+    return _panels(
         rrb.Horizontal(
             rrb.Vertical(scene, _plots(estimators, strategies), row_shares=[3, 2]),
             rrb.Vertical(
@@ -148,7 +159,5 @@ def run_blueprint(
                 row_shares=[1, 1],
             ),
             column_shares=[1, 1],
-        ),
-        rrb.TimePanel(timeline="frame"),
-        collapse_panels=False,
+        )
     )

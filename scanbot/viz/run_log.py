@@ -19,15 +19,25 @@ import numpy as np
 
 from scanbot.evaluation.metrics import pose_errors
 from scanbot.geometry.se3 import inv_T
+from scanbot.viz.framing import Framing, place_labels
 from scanbot.viz.outline import EdgeModel, outline_px
 from scanbot.viz.rerun_log import BASE_FRAME, IMAGE, RerunLog, rr, transform
 
 COLORS = [(255, 140, 40), (60, 140, 255), (230, 60, 200), (40, 200, 200), (200, 200, 60), (150, 100, 255)]
 SUCCESS, FAILURE, TRUTH = (40, 200, 80), (230, 50, 50), (255, 255, 255)
+FAILURE_TEXT = (255, 135, 135)  # the failure's red, light enough to read on the label's dark box
+TOP_CANDIDATES = 3  # labelled in 3D; the others show their score on hover
+SCORES_PER_LABEL = 3
+SAME_SPOT = 0.05  # candidates this close (x the diameter) share a label: a pose's symmetric forms
 
 
 def estimator_color(names: list[str], name: str) -> tuple[int, int, int]:
     return COLORS[names.index(name) % len(COLORS)]
+
+
+def lighter(color: tuple[int, int, int]) -> tuple[int, int, int]:
+    """A label's text colour: the estimator's, halfway to white, readable on the dark label box."""
+    return tuple(int(c + (255 - c) * 0.55) for c in color)
 
 
 def log_estimation(
@@ -40,26 +50,36 @@ def log_estimation(
     truth,
     mesh,
     estimator_views: dict[str, str],
+    framing: Framing,
 ) -> None:
-    """Everything the estimation stage found, on the frames it found it (see the module)."""
+    """Everything the estimation stage found, on the frames it found it (see the module).
+    ``framing``: where the 3D views look from (the labels are placed not to cover each other)."""
     edges = EdgeModel.of(mesh)
     names = list(results)
     K = truth.K
     keyframes = sorted({i for n in names if estimator_views[n] == "keyframes" for i in seen[n]})
     for i in keyframes:  # the segmentation the point-cloud estimators saw
         rlog.log_segmentation(i, views.view(i).mask)
+    last = max((i for n in names for i in seen[n]), default=0)
     for name in names:
-        _log_views(rlog, name, seen[name], truth, edges, K, estimator_color(names, name))
+        labels = _log_final(rlog, name, results[name], mesh, framing, last)
+        _log_views(rlog, name, seen[name], truth, edges, K, estimator_color(names, name), framing, labels)
         for strategy, result in fused[name]["fusion"].items():
             _log_fusion(rlog, name, strategy, result, fused[name]["views"])
-    last = max((i for n in names for i in seen[n]), default=0)
-    _log_final(rlog, results, mesh, names, truth, last)
+        doc = estimates_markdown(name, results[name], truth.model.info.diameter_m)
+        rlog.log(f"estimates/{name}", rr.TextDocument(doc, media_type="text/markdown"), static=True)
+    _log_scene_labels(rlog, results, framing)
     _log_final_outlines(rlog, results, seen, truth, edges, K, names)
     rlog.log("summary", rr.TextDocument(summary_markdown(results), media_type="text/markdown"), static=True)
     rlog.rec.reset_time()
 
 
-def _log_views(rlog: RerunLog, name: str, seen: dict, truth, edges: EdgeModel, K: np.ndarray, color) -> None:
+def _log_views(
+    rlog: RerunLog, name: str, seen: dict, truth, edges: EdgeModel, K: np.ndarray, color, framing: Framing,
+    taken: list[tuple[np.ndarray, str]],
+) -> None:  # fmt: skip
+    """Per view: the outline, the candidates (the top few labelled clear of ``taken``, the tab's
+    static labels), the best estimate's axes and the view's errors."""
     for i, (est, _, T_base_cam) in seen.items():
         rlog.at(i)
         overlay = f"{IMAGE}/overlay/{name}"
@@ -93,9 +113,17 @@ def _log_views(rlog: RerunLog, name: str, seen: dict, truth, edges: EdgeModel, K
             f"world/views/{name}/candidates",
             rr.CoordinateFrame(BASE_FRAME),
             rr.Points3D(
-                origins, radii=0.002, colors=color, labels=[f"{name} {s:.2f}" for _, s in est.candidates]
+                origins, radii=0.002, colors=color, labels=[f"{name} {s:.2f}" for _, s in est.candidates],
+                show_labels=False,
             ),
-        )
+        )  # fmt: skip
+        spots, texts = top_candidate_labels(est.candidates, truth.model.info.diameter_m)
+        rlog.log(
+            f"world/views/{name}/top",
+            rr.CoordinateFrame(BASE_FRAME),
+            rr.Points3D(place_labels(framing.object_eye, spots, texts, taken=taken), radii=0.0005,
+                        colors=lighter(color), labels=texts),
+        )  # fmt: skip
         R = est.best[:3, :3]
         rlog.log(
             f"world/views/{name}/best",
@@ -155,43 +183,84 @@ def _modes(entries: dict) -> dict:
     return flat
 
 
-def _log_final(rlog: RerunLog, results: dict, mesh, names: list[str], truth, last_frame: int) -> None:
-    """Each final estimate's model, green or red, its label in a column above the object (so that
-    labels of estimates in the same place do not cover each other), and a log line."""
-    centre = truth.T_base_obj[:3, :3] @ truth.model.info.centre_m + truth.T_base_obj[:3, 3]
-    top = centre + np.array([0.0, 0.0, 0.6 * truth.model.info.diameter_m])
-    for column, name in enumerate(names):  # one column of labels per estimator, a row per mode
-        for row, (mode, e) in enumerate(_modes(results[name]).items()):
-            path = f"world/estimates/{name}/{mode}"
-            if e["T_base_obj"] is None:
-                rlog.text(
-                    f"{name} {mode}: no estimate: {e['no_estimate_reason']}", level="WARN", frame=last_frame
-                )
-                continue
-            frame = f"estimate_{name}_{mode}"
-            ok = bool(e["success"])
-            color = SUCCESS if ok else FAILURE
-            rlog.log(path, transform(np.asarray(e["T_base_obj"]), BASE_FRAME, frame), static=True)
-            rlog.log(
-                f"{path}/mesh",
-                rr.CoordinateFrame(frame),
-                rr.Mesh3D(
-                    vertex_positions=mesh.vertices,
-                    triangle_indices=mesh.faces,
-                    vertex_normals=mesh.vertex_normals,
-                    albedo_factor=[c / 255 for c in color] + [0.45],
-                ),  # fmt: skip
-                static=True,
-            )
-            label = f"{name} {mode}: {e['rot_err_deg']:.2f} deg, {e['trans_err_mm']:.2f} mm {'ok' if ok else 'FAIL'}"
-            spot = top + np.array([0.0, 0.09 * (column - (len(names) - 1) / 2), 0.02 * row])
-            rlog.log(f"{path}/label", rr.CoordinateFrame(BASE_FRAME), rr.Points3D([spot], labels=[label], colors=[color], radii=0.0015), static=True)  # fmt: skip
-            level = "INFO" if ok else "WARN"
+def _log_final(rlog: RerunLog, name: str, entries: dict, mesh, framing: Framing, last_frame: int) -> list:
+    """One estimator's final estimates: each model green or red, a log line each, and a label in
+    its tab for each failure (at the failed pose, raised clear of the other labels; the numbers
+    of all are in the tab's table). Returns the labels placed, (anchor, text)."""
+    failed = []
+    for mode, e in _modes(entries).items():
+        path = f"world/estimates/{name}/{mode}"
+        if e["T_base_obj"] is None:
             rlog.text(
-                f"{label} (ADD-S {e['add_s_mm']:.2f} mm, MSSD {e['mssd_mm']:.2f} mm)",
-                level=level,
-                frame=last_frame,
+                f"{name} {mode}: no estimate: {e['no_estimate_reason']}", level="WARN", frame=last_frame
             )
+            continue
+        frame = f"estimate_{name}_{mode}"
+        ok = bool(e["success"])
+        T = np.asarray(e["T_base_obj"])
+        rlog.log(path, transform(T, BASE_FRAME, frame), static=True)
+        rlog.log(
+            f"{path}/mesh",
+            rr.CoordinateFrame(frame),
+            rr.Mesh3D(
+                vertex_positions=mesh.vertices,
+                triangle_indices=mesh.faces,
+                vertex_normals=mesh.vertex_normals,
+                albedo_factor=[c / 255 for c in (SUCCESS if ok else FAILURE)] + [0.45],
+            ),  # fmt: skip
+            static=True,
+        )
+        label = (
+            f"{name} {mode}: {e['rot_err_deg']:.2f} deg, {e['trans_err_mm']:.2f} mm {'ok' if ok else 'FAIL'}"
+        )
+        rlog.text(f"{label} (ADD-S {e['add_s_mm']:.2f} mm, MSSD {e['mssd_mm']:.2f} mm)",
+                  level="INFO" if ok else "WARN", frame=last_frame)  # fmt: skip
+        if not ok:
+            text = f"{mode} FAIL {e['rot_err_deg']:.1f} deg {e['trans_err_mm']:.1f} mm"
+            failed.append((mode, text, _centre(T, mesh)))
+    texts = [t for _, t, _ in failed]
+    spots = place_labels(framing.object_eye, [c for _, _, c in failed], texts)
+    for (mode, text, _), spot in zip(failed, spots, strict=True):
+        rlog.log(f"world/labels/{name}/{mode}", rr.CoordinateFrame(BASE_FRAME),
+                 rr.Points3D([spot], labels=[text], colors=[FAILURE_TEXT], radii=0.001), static=True)  # fmt: skip
+    return list(zip(spots, texts, strict=True))
+
+
+def _log_scene_labels(rlog: RerunLog, results: dict, framing: Framing) -> None:
+    """In the scene view, a label for each failed multi-view estimate."""
+    failed = [(n, e["multi"]) for n, e in results.items()
+              if e["multi"]["T_base_obj"] is not None and not e["multi"]["success"]]  # fmt: skip
+    texts = [f"{n} multi FAIL {e['rot_err_deg']:.1f} deg" for n, e in failed]
+    spots = place_labels(framing.scene_eye, [np.asarray(e["T_base_obj"])[:3, 3] for _, e in failed], texts)
+    for (n, _), text, spot in zip(failed, texts, spots, strict=True):
+        rlog.log(f"world/labels/scene/{n}", rr.CoordinateFrame(BASE_FRAME),
+                 rr.Points3D([spot], labels=[text], colors=[FAILURE_TEXT], radii=0.002), static=True)  # fmt: skip
+
+
+def _centre(T_base_obj: np.ndarray, mesh) -> np.ndarray:
+    lo, hi = mesh.vertices.min(0), mesh.vertices.max(0)
+    return T_base_obj[:3, :3] @ ((lo + hi) / 2) + T_base_obj[:3, 3]
+
+
+def top_candidate_labels(candidates: list, diameter_m: float) -> tuple[list[np.ndarray], list[str]]:
+    """The labels of a view's best few candidate positions (candidates within SAME_SPOT of the
+    diameter, such as a pose's symmetric forms, share one: "0.99 / 1.00")."""
+    groups: list[tuple[np.ndarray, list[float]]] = []
+    for T, score in candidates:
+        for origin, scores in groups:
+            if np.linalg.norm(origin - T[:3, 3]) < SAME_SPOT * diameter_m:
+                scores.append(score)
+                break
+        else:
+            if len(groups) == TOP_CANDIDATES:
+                continue
+            groups.append((np.asarray(T[:3, 3], float), [score]))
+
+    def text(scores: list[float]) -> str:
+        more = len(scores) - SCORES_PER_LABEL
+        return " / ".join(f"{s:.2f}" for s in scores[:SCORES_PER_LABEL]) + (f" (+{more})" if more > 0 else "")
+
+    return [o for o, _ in groups], [text(scores) for _, scores in groups]
 
 
 def _log_final_outlines(rlog: RerunLog, results: dict, seen: dict, truth, edges, K, names: list[str]) -> None:
@@ -214,6 +283,28 @@ def _log_final_outlines(rlog: RerunLog, results: dict, seen: dict, truth, edges,
             color = SUCCESS if multi["success"] else FAILURE
             rlog.log(f"{IMAGE}/overlay/{name}/multi", rr.CoordinateFrame("camera_image"),
                      rr.LineStrips2D(px, colors=color, radii=0.6, labels=[f"{name} multi"], show_labels=False))  # fmt: skip
+
+
+def estimates_markdown(name: str, entries: dict, diameter_m: float) -> str:
+    """An estimator's tab beside its 3D view: each estimate's errors, and what the 3D view draws."""
+    rows = ["| mode | rot (deg) | trans (mm) | MSSD (mm) | |", "|---|---|---|---|---|"]
+    modes = _modes(entries)
+    for mode, e in modes.items():
+        if e["T_base_obj"] is None:
+            rows.append(f"| {mode} | no estimate | | | **no** |")
+        else:
+            ok = "ok" if e["success"] else "**FAIL**"
+            rows.append(
+                f"| {mode} | {e['rot_err_deg']:.2f} | {e['trans_err_mm']:.2f} | {e['mssd_mm']:.2f} | {ok} |"
+            )
+    good = sum(bool(e["T_base_obj"] is not None and e["success"]) for e in modes.values())
+    return (
+        f"### {name}: {good} of {len(modes)} estimates succeed\n\n" + "\n".join(rows) + "\n\n"
+        f"Success: MSSD < {100 * diameter_m:.1f} mm (0.1 x the diameter). In 3D: each estimate's "
+        "model, green when it succeeds, red (and labelled) when not, over the truth; this frame's "
+        f"candidates as points (the best {TOP_CANDIDATES} labelled with their scores) and its best "
+        "estimate as axes; RANSAC's votes (green inliers, red outliers) and the particles.\n"
+    )
 
 
 def summary_markdown(results: dict) -> str:

@@ -23,9 +23,13 @@ LAVAPIPE = "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"
 
 
 def with_tabs(blueprint: dict, tabs: list[str]) -> dict:
-    """The layout with the named views brought to the front of their tab containers."""
+    """The layout with the named views (or named containers: an estimator's tab) brought to the
+    front of their tab containers."""
     bp = copy.deepcopy(blueprint)
-    names = {path: v["ViewBlueprint"].get("display_name") for path, v in bp.items() if "ViewBlueprint" in v}
+    names = {
+        path: (v.get("ViewBlueprint") or v.get("ContainerBlueprint") or {}).get("display_name")
+        for path, v in bp.items()
+    }
     for value in bp.values():
         container = value.get("ContainerBlueprint")
         if container and container.get("container_kind") == "Tabs":
