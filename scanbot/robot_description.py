@@ -74,8 +74,15 @@ def urdf_text_for_simulation() -> str:
     return re.sub(r"(<robot\b[^>]*>)", r"\1" + options, text, count=1)
 
 
+# the arm's grey: the STLs carry no colour, and the viewer draws uncoloured meshes white, which
+# under its light reads as a flat silhouette
+ARM_MATERIAL = '<material name="scanbot_arm"><color rgba="0.62 0.65 0.7 1"/></material>'
+
+
 def urdf_text_for_rerun() -> str:
-    """URDF for Rerun's loader: visuals point at the collision STLs, ``package://`` kept."""
+    """URDF for Rerun's loader: visuals point at the collision STLs, ``package://`` kept, each
+    visual in the arm's grey."""
     text = urdf_path().read_text()
     text = re.sub(r"meshes/ur5/visual/(\w+)\.dae", r"meshes/ur5/collision/\1.stl", text)
+    text = text.replace("</visual>", f"  {ARM_MATERIAL}\n    </visual>")
     return _strip(_strip(text, "gazebo"), "transmission")

@@ -73,6 +73,9 @@ def main() -> int:
             viewer.set_blueprint(with_tabs(stored, rest[0].split("|") if rest else []), of="recording")
             viewer.set_time("frame", sequence=int(frame))
             time.sleep(args.wait)
+            # once more: a recording still streaming in can move the time cursor to its end
+            viewer.set_time("frame", sequence=int(frame))
+            time.sleep(3)
             viewer.save_screenshot(str(args.out / f"{name}.png"))
             for view in viewer.get_state().views:
                 for report in view.reports:
