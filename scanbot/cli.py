@@ -117,6 +117,14 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
     cam = report["camera_pose_error"]
+    if cam is None:  # a recording without ground truth
+        print(
+            f"reconstruction of '{report['scenario']}': {len(report['keyframes_used'])} keyframes, "
+            f"{report['points']} points (no ground truth to measure it against); {report['reconstruction_time_s']:.2f} s"
+        )
+        print(f"-> {args.out / 'reconstruction.ply'}, {args.out / 'reconstruction.json'}")
+        _say_recording(args.rerun)
+        return 0
     print(
         f"reconstruction of '{report['scenario']}' (seed {report['seed']}): {len(report['keyframes_used'])} keyframes, {report['points']} points, "
         f"mean surface distance {report['mean_surface_distance_mm']:.3f} mm (p95 {report['p95_surface_distance_mm']:.3f}), "
@@ -159,9 +167,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
     rec = payload["reconstruction"]
+    distance = rec["mean_surface_distance_mm"]
+    quality = "no ground truth" if distance is None else f"mean surface distance {distance:.3f} mm"
     print(
         f"'{payload['scenario']}' (seed {payload['seed']}), object {payload['object']}: reconstruction of {rec['points']} points, "
-        f"mean surface distance {rec['mean_surface_distance_mm']:.3f} mm; single view = keyframe {payload['single_frame']}"
+        f"{quality}; single view = keyframe {payload['single_frame']}"
     )
     print(results_table(payload))
     print(f"-> {args.out / 'results.json'}")
@@ -212,6 +222,19 @@ def _cmd_export_bop(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export_rosbag(args: argparse.Namespace) -> int:
+    from scanbot.rosbag.export import export_rosbag
+
+    summary = export_rosbag(args.run_dir, args.out, fmt=args.format, depth_encoding=args.depth)
+    for note in summary["notes"]:
+        print(f"note: {note}")
+    width = max(len(t) for t in summary["topics"])
+    for topic, entry in summary["topics"].items():
+        print(f"{topic:<{width}}  {entry['type']:<32} {entry['messages']:>6} messages")
+    print(f"-> {summary['bag']} (ROS 2 bag, {summary['format']})")
+    return 0
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from scanbot.bop.evaluate import evaluate_bop_results, evaluation_table
 
@@ -233,6 +256,7 @@ COMMANDS = {
     "compare": _cmd_compare,
     "config": _cmd_config,
     "export-bop": _cmd_export_bop,
+    "export-rosbag": _cmd_export_rosbag,
     "evaluate": _cmd_evaluate,
 }
 

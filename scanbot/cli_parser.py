@@ -39,7 +39,8 @@ def _given_scan_arguments(p: argparse.ArgumentParser) -> None:
     their recording and progress options."""
     p.add_argument(
         "--scan", type=Path, default=None,
-        help="an existing scan: a scanbot scan directory or a BOP scene (DATASET/test/000000); default: scan now",
+        help="an existing scan: a scanbot scan directory, a BOP scene (DATASET/test/000000) or a ROS 2 bag "
+        "(a rosbag2 folder or an .mcap file: docs/rosbag.md); default: scan now",
     )  # fmt: skip
     p.add_argument(
         "--obj-id", type=int, default=None,
@@ -150,6 +151,22 @@ def build_parser() -> argparse.ArgumentParser:
     bop.add_argument("--out", type=Path, required=True, help="the BOP dataset's directory")
     bop.add_argument("--dataset", default=None, help="dataset name in the CSV names (default: scanbot)")
     bop.add_argument("--quiet", action="store_true", help="no progress bar (an experiment's trials)")
+
+    bag = sub.add_parser(
+        "export-rosbag",
+        help="write a scan (or a run's scan) as the ROS 2 bag a real cell records (docs/rosbag.md)",
+    )
+    bag.add_argument("run_dir", type=Path, help="the --out of `scanbot scan` or `scanbot run`")
+    bag.add_argument(
+        "--out", type=Path, required=True, help="the bag's folder (rosbag2: metadata.yaml + storage file)"
+    )
+    bag.add_argument(
+        "--format", choices=("mcap", "sqlite3"), default="mcap", help="the storage (default: mcap)"
+    )
+    bag.add_argument(
+        "--depth", choices=("32FC1", "16UC1"), default="32FC1",
+        help="depth in metres as float (default; exact) or in millimetres as uint16 (rounded to 1 mm)",
+    )  # fmt: skip
 
     ev = sub.add_parser(
         "evaluate", help="score an external method's BOP19 result CSV against a run's ground truth"

@@ -10,21 +10,21 @@ from pathlib import Path
 
 import numpy as np
 
-from scanbot.bop.scene import is_bop_scene, load_bop_scene
 from scanbot.calibration import HandEyeResult, T_tool_cam_for_pipeline, load_handeye, write_handeye
 from scanbot.config import Scenario, to_yaml
-from scanbot.config.scan_match import scenario_for_scan
 from scanbot.errors import ScanbotError
 from scanbot.estimators import parse_estimator_list
 from scanbot.io import atomic_path, claim_dir, claim_result_dir, digest, read_json, write_json
 from scanbot.lazy import import_open3d
-from scanbot.models import check_models, get_model
+from scanbot.models import get_model
 from scanbot.perception.views import ViewSource
+from scanbot.rosbag.read import RECORDED, recorded_handeye
 from scanbot.scan_io import ScanRecord, load_scan
 from scanbot.sim.scan import keyframe_indices
 from scanbot.sim.world import intrinsics_of
 from scanbot.stages.calibrate import ensure_handeye, run_calibration
 from scanbot.stages.estimate import Estimation, EstimationSetup, estimation_pool
+from scanbot.stages.given import check_scan_models, check_scenario_models, given_scan, matching_scenario
 from scanbot.stages.reconstruct import ReconstructionResult, reconstruct_scan
 from scanbot.stages.results import results_payload
 from scanbot.stages.scan import ScanSummary, record_scan
@@ -52,11 +52,6 @@ def config(scenario: Scenario) -> str:
     (as every command that would run it checks them)."""
     check_scenario_models(scenario)
     return to_yaml(scenario)
-
-
-def check_scenario_models(scenario: Scenario) -> None:
-    """The catalogue check every command runs before any work (scanbot.models.check_models)."""
-    check_models([o.model for o in scenario.objects])
 
 
 def scan(
@@ -121,7 +116,7 @@ def reconstruct(
             progress=progress, use_scan_settings=use_scan_settings,
         )  # fmt: skip
         if rlog:
-            rlog.rec.send_blueprint(scan_blueprint(_framing(done.scan)))
+            rlog.rec.send_blueprint(scan_blueprint(_framing(done.scan, done.result.reconstruction)))
     return done.result.report, done.notes
 
 
@@ -158,7 +153,7 @@ def run(
     timings = Timings()
     with timings.measure("check_s"):
         claim_dir(out_dir, owned=RUN_ENTRIES, what="run")
-        given = None if scan_dir is None else open_scan(scan_dir, scenario, obj_id=obj_id)
+        given, scan_dir, bag_notes = given_scan(scenario, out_dir, scan_dir, obj_id)
         scenario = matching_scenario(scenario, given, scan_dir, use_scan_settings)
         check_scan_models(scenario, given)
     setup = EstimationSetup.of(scenario)
@@ -212,47 +207,23 @@ def run(
         payload = results_payload(scenario, scan, result, results)
         payload["timings"] = dict(timings)
         write_json(out_dir / "results.json", payload)
-        notes = [f"hand-eye calibration: {source}", *notes, *result.notes]
+        notes = [*bag_notes, f"hand-eye calibration: {source}", *notes, *result.notes]
         if rlog:
             for note in notes:
                 rlog.text(note, frame=0)
             image = [n for n, e in estimation.estimators.items() if e.views == "frames"]
             strategies = list(dict.fromkeys(s for e in results.values() for s in e.get("fusion", {})))
             rlog.rec.send_blueprint(
-                run_blueprint(Framing.of(scan, estimation.info), list(results), image, strategies)
+                run_blueprint(
+                    Framing.of(scan, estimation.info, result.reconstruction), list(results), image, strategies
+                )
             )
     return payload, notes
 
 
-def _framing(scan) -> Framing:
+def _framing(scan, reconstruction=None) -> Framing:
     """What a scan's recording is framed on (its target object, cameras and robot)."""
-    return Framing.of(scan, get_model(scan.target["model"], scan.models_dir))
-
-
-def open_scan(scan_dir: Path, scenario: Scenario, *, obj_id: int | None = None):
-    """A scan made earlier: scanbot's (scan.json), or a BOP scene directory (its keyframes spread
-    as the scenario's ``trajectory.keyframes`` say)."""
-    if is_bop_scene(scan_dir):
-        return load_bop_scene(scan_dir, keyframes=scenario.trajectory.keyframes, obj_id=obj_id)
-    if obj_id is not None:
-        raise ScanbotError("--obj-id chooses the target of a BOP scene; a scanbot scan names its own target")
-    return load_scan(scan_dir)
-
-
-def matching_scenario(scenario: Scenario, given, scan_dir, use_scan_settings: bool) -> Scenario:
-    """The scenario to process a given scan with (scanbot.config.scan_match): a BOP scene
-    states no scan settings, so any scenario goes with it."""
-    if given is None or not given.has_robot:
-        return scenario
-    return scenario_for_scan(scenario, given.meta, scan_dir, use_scan_settings=use_scan_settings)
-
-
-def check_scan_models(scenario: Scenario, scan) -> None:
-    """The catalogue check: of the scenario's models, or of those of the scan given."""
-    if scan is None:
-        check_scenario_models(scenario)
-    else:
-        check_models([o["model"] for o in scan.meta["objects"]], scan.models_dir)
+    return Framing.of(scan, get_model(scan.target["model"], scan.models_dir), reconstruction)
 
 
 def reconstruction_in(
@@ -269,7 +240,7 @@ def reconstruction_in(
     """The calibration, the scan and the reconstruction of a run directory, each reused when its
     fingerprint still matches; reconstruction.ply/.json written. The catalogue check runs
     first (on the models of the scan given, or of the scenario)."""
-    given = None if scan_dir is None else open_scan(scan_dir, scenario, obj_id=obj_id)
+    given, scan_dir, bag_notes = given_scan(scenario, out_dir, scan_dir, obj_id)
     scenario = matching_scenario(scenario, given, scan_dir, use_scan_settings)
     check_scan_models(scenario, given)
     handeye, source = _handeye(scenario, out_dir, handeye_path, given)
@@ -278,7 +249,7 @@ def reconstruction_in(
         scenario, out_dir, scan_dir, progress, rlog=rlog, shown_T_tool_cam=T_tool_cam, given=given
     )
     result = _reconstruct(scenario, out_dir, scan, scan_dir, handeye, source, rlog)
-    return Reconstructed(scan, result, [f"hand-eye calibration: {source}", *notes, *result.notes])
+    return Reconstructed(scan, result, [*bag_notes, f"hand-eye calibration: {source}", *notes, *result.notes])
 
 
 def _reconstruct(
@@ -304,7 +275,11 @@ def _reconstruct(
         rlog=rlog,
         views=views,
     )
-    if scan.has_robot and scan.meta.get("fingerprint") != scenario.scan_fingerprint():
+    if (
+        scan.has_robot
+        and RECORDED not in scan.meta
+        and scan.meta.get("fingerprint") != scenario.scan_fingerprint()
+    ):
         result.notes.insert(
             0, f"the scan in {scan_dir} was made with other scan settings than {scenario.name}"
         )
@@ -321,6 +296,8 @@ def _reconstruct(
 
 
 def _handeye(scenario: Scenario, out_dir: Path, handeye_path: Path | None, scan=None) -> tuple[dict, str]:
+    if scan is not None and RECORDED in scan.meta and handeye_path is None:
+        return recorded_handeye(scan.meta), "the bag's /tf_static (the cell's calibration)"
     if scan is not None and not scan.has_robot:
         if handeye_path is not None:
             raise ScanbotError("--handeye does not apply to a BOP scene: it states its camera poses")

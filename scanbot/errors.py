@@ -24,6 +24,11 @@ class ScanError(ScanbotError):
     """A scan produced nothing usable (for example the camera never saw the object)."""
 
 
+class BagError(ScanbotError):
+    """A ROS 2 bag cannot be read as a scan (a topic missing, streams out of step, an encoding
+    scanbot does not decode)."""
+
+
 class OutputError(ScanbotError):
     """An output location cannot be used (for example it holds a different result)."""
 

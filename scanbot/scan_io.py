@@ -56,13 +56,14 @@ def frame_meta(frame: Frame, file_name: str, target_instance_id: int) -> dict:
         "time_s": frame.time_s,
         "keyframe": frame.is_keyframe,
         "joints_rad": frame.joints_rad.tolist(),
-        "joints_true_rad": frame.joints_true_rad.tolist(),
-        "T_base_cam_gt": _matrix(frame.T_base_cam_gt),
+        "joints_true_rad": None if frame.joints_true_rad is None else frame.joints_true_rad.tolist(),
+        "T_base_cam_gt": None if frame.T_base_cam_gt is None else _matrix(frame.T_base_cam_gt),
         "T_base_obj_gt": [_matrix(T) for T in frame.T_base_obj_gt],
         "target_pixels": int((frame.mask == target_instance_id).sum()),
         "rgb": f"rgb/{file_name}",
         "depth": f"depth/{file_name}",
         "mask": f"mask/{file_name}",
+        **({} if frame.joint_stream is None else {"joint_stream": np.asarray(frame.joint_stream).tolist()}),
     }
 
 
@@ -83,10 +84,11 @@ def stored_frame(
         mask=mask,
         joints_rad=_joints(meta["joints_rad"]),
         joints_true_rad=_joints(meta["joints_true_rad"]),
-        T_base_cam_gt=np.asarray(meta["T_base_cam_gt"]),
+        T_base_cam_gt=None if meta["T_base_cam_gt"] is None else np.asarray(meta["T_base_cam_gt"]),
         T_base_obj_gt=[np.asarray(T) for T in meta["T_base_obj_gt"]],
         is_keyframe=meta["keyframe"],
         T_base_cam_stated=None if stated is None else np.asarray(stated),
+        joint_stream=None if "joint_stream" not in meta else np.asarray(meta["joint_stream"]).reshape(-1, 7),
     )
 
 
@@ -96,8 +98,11 @@ class ScanWriter:
     keeps the images as written, so that the scan it returns reads them without decoding the
     PNGs again (bit for bit what reading them back gives)."""
 
-    def __init__(self, out_dir: Path, *, header: dict) -> None:
+    def __init__(self, out_dir: Path, *, header: dict, require_target: bool = True) -> None:
+        """``require_target``: refuse a scan whose masks never show the target (a recording
+        without ground truth has no masks to check)."""
         self.out_dir = Path(out_dir)
+        self.require_target = require_target
         self.out_dir.parent.mkdir(parents=True, exist_ok=True)
         self.staging = temporary_path(self.out_dir, ".partial")
         shutil.rmtree(self.staging, ignore_errors=True)
@@ -137,7 +142,7 @@ class ScanWriter:
         try:
             for job in self._jobs:
                 job.result()
-            if not any(f["target_pixels"] for f in self.frames):
+            if self.require_target and not any(f["target_pixels"] for f in self.frames):
                 raise ScanError(
                     "the camera saw the target object in no frame: check 'objects[0].position_xy_m', "
                     "'trajectory' (standoff, elevation, azimuths) and 'camera.T_tool_cam'"
@@ -178,8 +183,14 @@ class ScanMeta:
         return next(o for o in self.meta["objects"] if o["instance_id"] == target_id)
 
     @property
-    def T_base_obj_gt(self) -> np.ndarray:
-        return np.asarray(self.target["T_base_obj_gt"])
+    def T_base_obj_gt(self) -> np.ndarray | None:
+        """The target's true pose; None for a recording without ground truth (a real cell's bag)."""
+        T = self.target["T_base_obj_gt"]
+        return None if T is None else np.asarray(T)
+
+    @property
+    def has_truth(self) -> bool:
+        return self.target["T_base_obj_gt"] is not None
 
     @property
     def models_dir(self) -> Path | None:

@@ -372,7 +372,8 @@ def test_version_and_every_option_has_help(capsys):
     parser = build_parser()
     commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     assert set(commands.choices) == {
-        "scan", "calibrate", "reconstruct", "run", "compare", "config", "export-bop", "evaluate"
+        "scan", "calibrate", "reconstruct", "run", "compare", "config", "export-bop", "evaluate",
+        "export-rosbag",
     }  # fmt: skip
     for name, sub in commands.choices.items():
         for action in sub._actions:

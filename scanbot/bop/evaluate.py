@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from scanbot.bop.export import SCENE_ID, BopError, locate_run
+from scanbot.errors import ScanbotError
 from scanbot.bop.results_csv import BopEstimate, BopResultsError, read_bop_results
 from scanbot.evaluation.metrics import ar_mspd, ar_mssd, pose_errors
 from scanbot.geometry.se3 import inv_T
@@ -113,6 +114,8 @@ def evaluate_bop_results(run_dir: Path, csv_path: Path, out_dir: Path | None = N
     counted as ignored."""
     scan_dir, _ = locate_run(run_dir)
     scan = load_scan(scan_dir)
+    if not scan.has_truth:
+        raise ScanbotError(f"{scan_dir} was read from a recording without ground truth: there is nothing to score against")
     estimates = read_bop_results(csv_path)
     truth = SceneTruth.of(scan)
     for e in estimates:

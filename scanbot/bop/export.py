@@ -73,8 +73,13 @@ def export_bop(run_dir: Path, out_dir: Path, *, dataset: str | None = None) -> E
     scan_dir, results_path = locate_run(run_dir)
     out_dir = Path(out_dir)
     dataset = dataset_name(dataset)
-    claim_dir(out_dir, owned=ENTRIES, what="BOP export")
     scan = load_scan(scan_dir)
+    if not scan.has_truth:
+        raise ScanbotError(
+            f"{scan_dir} was read from a recording without ground truth: a BOP dataset needs the "
+            "objects' true poses (scene_gt.json); export the bag itself instead (docs/rosbag.md)"
+        )
+    claim_dir(out_dir, owned=ENTRIES, what="BOP export")
     models = {o["model"]: get_model(o["model"]) for o in scan.meta["objects"]}
     summary = ExportSummary(out_dir, dataset, len(scan.frames), sorted(models))
     T_tool_cam = believed_hand_eye(scan, run_dir, summary.notes)

@@ -12,6 +12,7 @@ from scanbot.config.estimators import ESTIMATOR_SPECS, EstimationSpec
 from scanbot.config.fusion import FUSION_SPECS
 from scanbot.config.perception import ReconstructionSpec, SegmentationSpec
 from scanbot.config.presets import PRESET_NAMES
+from scanbot.config.rosbag import RosbagSpec
 from scanbot.config.schema import (
     SpecError,
     SpecTable,
@@ -62,6 +63,7 @@ class Scenario:
     estimation: EstimationSpec = EstimationSpec()
     estimators: SpecTable = spec_table(ESTIMATOR_SPECS)
     fusion: SpecTable = spec_table(FUSION_SPECS)
+    rosbag: RosbagSpec = RosbagSpec()  # how a recorded bag is read (run --scan BAG)
 
     def check(self) -> None:
         t, c = self.trajectory, self.camera

@@ -54,6 +54,11 @@ class EncoderSpec:
     of the kinematic model are off by a fixed ``joint_offset_std_deg`` per joint (drawn from the
     device_seed), and the tool misses each waypoint by an unmeasured offset up to
     ``repeatability_m`` (3 sigma per axis).
+
+    Besides the reading reported with each image, the controller streams its joint readings at
+    ``rate_hz`` (a UR's RTDE and ROS driver: 125 Hz on the CB3 series, 500 Hz on the e-Series),
+    each received ``latency_s`` after it was taken; ``scanbot export-rosbag`` writes that stream
+    as the bag's joint states.
     """
 
     noise: bool = True
@@ -63,6 +68,7 @@ class EncoderSpec:
     latency: bool = True
     latency_s: float = param(0.008, non_negative)
     latency_jitter_s: float = param(0.0, non_negative)
+    rate_hz: float = param(125.0, positive)
     joint_offset_std_deg: float = param(0.0, non_negative)
     repeatability_m: float = param(0.0, non_negative)
     vibration: bool = True

@@ -168,3 +168,9 @@ def quat_wxyz_from_R(R: np.ndarray) -> np.ndarray:
     """MuJoCo boundary: R, shape (3, 3) -> unit quaternion (w, x, y, z)."""
     x, y, z, w = Rotation.from_matrix(R).as_quat()
     return np.array([w, x, y, z])
+
+
+def R_from_quat_wxyz(q_wxyz: np.ndarray) -> np.ndarray:
+    """ROS / MuJoCo boundary: quaternion (w, x, y, z), normalised here -> R, shape (3, 3)."""
+    w, x, y, z = np.asarray(q_wxyz, float)
+    return Rotation.from_quat([x, y, z, w]).as_matrix()

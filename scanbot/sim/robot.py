@@ -82,11 +82,31 @@ class Encoders:
         self.offsets = joint_offsets_rad
 
     def read(self, robot: RobotSim, t_image_s: float) -> np.ndarray:
+        """The reading reported with an image taken at ``t_image_s``: a sample as old as the
+        latency (and its jitter)."""
         s = self.spec
         age = s.latency_s if s.latency else 0.0
         if s.latency_jitter_s > 0:  # the latest controller sample is up to one cycle old
             age += self.rng.uniform(0.0, s.latency_jitter_s)
-        q = robot.q_at(t_image_s - age)
+        return self.sample(robot, t_image_s - age)
+
+    def stream(self, robot: RobotSim, after_s: float, until_s: float) -> np.ndarray:
+        """The controller's stream between two images: its samples at the ticks of ``rate_hz``
+        whose arrival (the tick plus the latency) falls in (after_s, until_s], as rows
+        (arrival time s, six joint readings rad)."""
+        s = self.spec
+        delay = s.latency_s if s.latency else 0.0
+        first = 0 if not np.isfinite(after_s) else max(0, int(np.floor((after_s - delay) * s.rate_hz)) + 1)
+        last = int(np.floor((until_s - delay) * s.rate_hz))
+        ticks = [k / s.rate_hz for k in range(first, last + 1)]
+        rows = [np.concatenate([[tick + delay], self.sample(robot, tick)]) for tick in ticks]
+        return np.array(rows).reshape(-1, 7)
+
+    def sample(self, robot: RobotSim, t_sample_s: float) -> np.ndarray:
+        """What the encoders read at ``t_sample_s``: the true angles, the joint zeros' errors,
+        noise and quantization."""
+        s = self.spec
+        q = robot.q_at(t_sample_s)
         if self.offsets is not None:
             q = q + self.offsets
         if s.noise and s.noise_std_rad > 0:

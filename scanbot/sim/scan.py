@@ -39,6 +39,9 @@ class Frame:
     # the camera pose a scan states itself (a BOP scene's cam_R_w2c/cam_t_w2c); None: the robot's
     # belief, FK(joints_rad) . T_tool_cam (believed_T_base_cam)
     T_base_cam_stated: np.ndarray | None = None
+    # the controller's joint stream that arrived since the previous image, rows (arrival time s,
+    # six readings rad) (scanbot.sim.robot.Encoders.stream); None where a scan has none
+    joint_stream: np.ndarray | None = None
 
 
 def believed_T_base_cam(frame: Frame, T_tool_cam: np.ndarray, kin=None) -> np.ndarray:
@@ -85,7 +88,8 @@ class Scanner:
         """Capture the scan. Sensor noise of frame i is added on a worker thread while frame i+1
         renders; the worker handles frames in order, so the noise streams stay deterministic."""
         s = self.scenario
-        rng_enc, rng_vib, rng_depth, rng_rgb = np.random.default_rng(s.seed).spawn(4)
+        # the stream's generator is spawned fifth, so that the first four draw as they always did
+        rng_enc, rng_vib, rng_depth, rng_rgb, rng_stream = np.random.default_rng(s.seed).spawn(5)
         traj = self.trajectory
         settle = s.trajectory.settle_s
 
@@ -109,6 +113,7 @@ class Scanner:
         robot = RobotSim(self.world, traj(0.0))
         offsets = device.joint_offsets_rad if s.encoders.joint_offset_std_deg > 0 else None
         encoders = Encoders(s.encoders, rng_enc, offsets)
+        streamed = Encoders(s.encoders, rng_stream, offsets)
         vibration = CameraVibration(
             s.encoders,
             self.world,
@@ -120,6 +125,7 @@ class Scanner:
         keyframes = set(self.keyframes)
         T_base_obj = [o.T_base_obj.copy() for o in self.world.objects]
         pending: deque[Future] = deque()
+        last_image_s = -np.inf
         try:
             with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sensor-noise") as pool:
                 for i, t_img in enumerate(self.times_s):
@@ -138,7 +144,9 @@ class Scanner:
                         T_base_cam_gt=robot.T_base_cam_true(),
                         T_base_obj_gt=T_base_obj,
                         is_keyframe=i in keyframes,
+                        joint_stream=streamed.stream(robot, last_image_s, robot.time_s),
                     )
+                    last_image_s = robot.time_s
                     pending.append(pool.submit(add_noise, frame))
                     if len(pending) > 1:
                         yield pending.popleft().result()

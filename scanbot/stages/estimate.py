@@ -218,7 +218,7 @@ class Estimation:
                     truth=truth,
                     mesh=load_mesh(self.info),
                     estimator_views={n: e.views for n, e in self.estimators.items()},
-                    framing=Framing.of(scan, self.info),
+                    framing=Framing.of(scan, self.info, rec.reconstruction),
                 )
         return results
 

@@ -126,7 +126,36 @@ def _pose_error_stats(errors: list[tuple[float, float]]) -> dict:
 def reconstruction_report(
     rec: Reconstruction, frames: dict[int, Frame], scan, *, T_tool_cam: np.ndarray
 ) -> dict:
-    """Ground-truth figures of a reconstruction (metres in, mm / deg out)."""
+    """Ground-truth figures of a reconstruction (metres in, mm / deg out); without ground truth
+    (a recording) only what needs none."""
+    if not scan.has_truth:
+        return {
+            "points": len(rec.points_base),
+            **{
+                k: None
+                for k in (
+                    "mean_surface_distance_mm",
+                    "p95_surface_distance_mm",
+                    "aligned_mean_surface_distance_mm",
+                    "completeness_2mm",
+                    "segmentation_iou_mean",
+                    "camera_pose_error",
+                )
+            },  # fmt: skip
+            "time_per_frame_s": float(np.mean([s.time_s for s in rec.steps])),
+            "T_tool_cam_used": T_tool_cam.tolist(),
+            "per_frame": [
+                {
+                    "index": s.index,
+                    "object_pixels": s.points,
+                    "icp_rmse_mm": None if s.icp_rmse_m is None else s.icp_rmse_m * 1000,
+                    "icp_accepted": s.icp_accepted,
+                    "time_s": s.time_s,
+                }
+                for s in rec.steps
+            ],  # fmt: skip
+            "skipped": rec.skipped,
+        }
     mesh = load_mesh(get_model(scan.target["model"], scan.models_dir))
     T_base_obj = scan.T_base_obj_gt
     target_id = scan.target["instance_id"]

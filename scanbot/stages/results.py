@@ -33,7 +33,7 @@ class Truth:
     ``reference_frame`` (the single-view keyframe), so that single and multi compare in one
     image."""
 
-    T_base_obj: np.ndarray
+    T_base_obj: np.ndarray | None  # None: a recording without ground truth (estimates only)
     model: ModelCloud
     symmetries: list[np.ndarray]
     K: np.ndarray
@@ -42,7 +42,8 @@ class Truth:
 
     @classmethod
     def of(cls, scan, model: ModelCloud, reference_frame: int) -> Truth:
-        cameras = {f["index"]: np.asarray(f["T_base_cam_gt"]) for f in scan.frames}
+        cameras = {f["index"]: None if f["T_base_cam_gt"] is None else np.asarray(f["T_base_cam_gt"])
+                   for f in scan.frames}  # fmt: skip
         return cls(
             scan.T_base_obj_gt, model, model.info.symmetries(), scan.intrinsics.K, cameras, reference_frame
         )
@@ -55,7 +56,7 @@ def entry(
     ``frames`` are the scan frames it used, ``points`` the object points it saw (0 for images);
     MSPD is measured in the true camera of ``camera_frame`` (default: the reference frame)."""
     out = {
-        "T_base_obj_gt": truth.T_base_obj.tolist(),
+        "T_base_obj_gt": None if truth.T_base_obj is None else truth.T_base_obj.tolist(),
         "time_s": estimate.time_s,
         "frames": list(frames),
         "points": points,
@@ -67,6 +68,11 @@ def entry(
     else:
         out["T_base_obj"] = estimate.best.tolist()
         out["score"] = estimate.candidates[0][1]
+        if truth.T_base_obj is None:  # nothing to judge it against
+            out.update({k: v for k, v in NO_ERRORS.items() if k != "T_base_obj"}, success=None)
+            out["coarse"] = coarse_errors(None, truth)
+            out["details"] = estimate.details
+            return out
         camera = truth.reference_frame if camera_frame is None else camera_frame
         errors = pose_errors(
             estimate.best,
@@ -87,12 +93,13 @@ def entry(
 def coarse_errors(T_base_obj_coarse: np.ndarray | None, truth: Truth) -> dict:
     """The errors of the pose before ICP (the symmetry-aware rotation and translation errors of
     the entry itself), so that estimators can be compared before ICP takes them to one minimum."""
-    if T_base_obj_coarse is None:
+    if T_base_obj_coarse is None or truth.T_base_obj is None:
         return {"rot_err_deg": None, "trans_err_mm": None}
     rot_rad, trans_m = symmetric_rt_errors(T_base_obj_coarse, truth.T_base_obj, truth.symmetries)
     return {"rot_err_deg": float(np.degrees(rot_rad)), "trans_err_mm": float(trans_m * 1000)}
 
 
+NO_TRUTH = "no ground truth (a recorded scan): the estimates are in results.json, their errors are not known."
 TABLE_LEGEND = """\
 time ms: the row's own computation. views ms: the per-view estimates it builds on (one per keyframe,
   or per frame for LINE-2D), summed; not counted in time ms.
@@ -124,13 +131,17 @@ def results_table(payload: dict) -> str:
                 over_s = views_s
                 own_s = r["time_s"] - views_s if mode == "multi" else r["time_s"]
             coarse = r.get("coarse") or {}
+            success = "-" if r["success"] is None else "yes" if r["success"] else "no"
             rows.append(
-                f"{name:<10}{mode:<10}{r['rot_err_deg']:>12.3f}{r['trans_err_mm']:>13.3f}{r['add_s_mm']:>10.3f}"
-                f"{_number(r.get('mssd_mm'), 9)}{'yes' if r['success'] else 'no':>8}{own_s * 1000:>10.1f}"
+                f"{name:<10}{mode:<10}{_number(r['rot_err_deg'], 12)}{_number(r['trans_err_mm'], 13)}"
+                f"{_number(r['add_s_mm'], 10)}{_number(r.get('mssd_mm'), 9)}{success:>8}{own_s * 1000:>10.1f}"
                 f"{_number(None if over_s is None else over_s * 1000, 10, 0)}"
                 f"{_number(coarse.get('rot_err_deg'), 11)}{_number(coarse.get('trans_err_mm'), 10)}"
             )
-    return "\n".join([*rows, "", TABLE_LEGEND])
+    legend = TABLE_LEGEND
+    if not payload.get("ground_truth", True):
+        legend += "\n" + NO_TRUTH
+    return "\n".join([*rows, "", legend])
 
 
 def _number(value: float | None, width: int, digits: int = 3) -> str:
@@ -154,6 +165,7 @@ def results_payload(scenario: Scenario, scan, rec, estimators: dict) -> dict:
         "object": scan.target["model"],
         "image_width": scan.intrinsics.width,
         "single_frame": reference_frame(scan, scenario.estimation),
+        **({} if scan.has_truth else {"ground_truth": False, "note": NO_TRUTH}),
         "reconstruction": {
             k: rec.report[k]
             for k in ("points", "mean_surface_distance_mm", "p95_surface_distance_mm", "completeness_2mm")

@@ -78,8 +78,22 @@ class Framing:
     has_robot: bool
 
     @classmethod
-    def of(cls, scan, info) -> Framing:
+    def of(cls, scan, info, reconstruction=None) -> Framing:
+        """Framed on the true pose; for a scan without ground truth (a recording) on what the
+        ``reconstruction`` (scanbot.perception.reconstruct.Reconstruction) found: its points'
+        centroid and its refined cameras."""
         T = scan.T_base_obj_gt
+        if T is None:
+            if reconstruction is None:
+                raise ValueError("a scan without ground truth is framed on its reconstruction")
+            return cls(
+                centre_base=np.asarray(reconstruction.points_base, float).mean(0),
+                diameter_m=float(info.diameter_m),
+                cameras_base=np.array([s.T_base_cam_refined[:3, 3] for s in reconstruction.steps]).reshape(
+                    -1, 3
+                ),
+                has_robot=scan.has_robot,
+            )
         return cls(
             centre_base=T[:3, :3] @ info.centre_m + T[:3, 3],
             diameter_m=float(info.diameter_m),

@@ -198,7 +198,8 @@ class RerunLog:
         else:
             for joint, q in zip(self._revolute, frame.joints_rad, strict=True):
                 self.log("world/robot/joint_transforms", joint.compute_transform(float(q), clamp=False))
-        self.log("world/camera_gt", transform(frame.T_base_cam_gt, BASE_FRAME, "camera_gt"))
+        if frame.T_base_cam_gt is not None:  # a recording without ground truth has no true camera
+            self.log("world/camera_gt", transform(frame.T_base_cam_gt, BASE_FRAME, "camera_gt"))
         self.log(f"{IMAGE}/rgb", rr.Image(frame.rgb).compress(jpeg_quality=90))
         if keyframe or self.all_frames:
             depth_units = np.rint(frame.depth_m * DEPTH_UNITS_PER_M).clip(0, 65535).astype(np.uint16)

@@ -25,6 +25,7 @@ from scanbot.viz.rerun_log import BASE_FRAME, IMAGE, RerunLog, rr, transform
 
 COLORS = [(255, 140, 40), (60, 140, 255), (230, 60, 200), (40, 200, 200), (200, 200, 60), (150, 100, 255)]
 SUCCESS, FAILURE, TRUTH = (40, 200, 80), (230, 50, 50), (255, 255, 255)
+UNJUDGED = (120, 170, 255)  # an estimate of a recording without ground truth
 FAILURE_TEXT = (255, 135, 135)  # the failure's red, light enough to read on the label's dark box
 TOP_CANDIDATES = 3  # labelled in 3D; the others show their score on hover
 SCORES_PER_LABEL = 3
@@ -134,13 +135,15 @@ def _log_views(
                 colors=[(230, 50, 50), (50, 200, 50), (50, 100, 230)],
             ),  # fmt: skip
         )
+        rlog.log(f"metrics/{name}/score", rr.Scalars(est.candidates[0][1]))
+        if "icp_fitness" in est.details:  # the point-cloud estimators' refinement
+            rlog.log(f"metrics/{name}/icp_fitness", rr.Scalars(float(est.details["icp_fitness"])))
+        if truth.T_base_obj is None:  # a recording without ground truth: no errors
+            continue
         err = pose_errors(est.best, truth.T_base_obj, points_obj=truth.model.vertices, symmetries=truth.symmetries,
                           diameter_m=truth.model.info.diameter_m)  # fmt: skip
         rlog.log(f"metrics/{name}/rot_err_deg", rr.Scalars(err.rot_err_deg))
         rlog.log(f"metrics/{name}/trans_err_mm", rr.Scalars(err.trans_err_mm))
-        rlog.log(f"metrics/{name}/score", rr.Scalars(est.candidates[0][1]))
-        if "icp_fitness" in est.details:  # the point-cloud estimators' refinement
-            rlog.log(f"metrics/{name}/icp_fitness", rr.Scalars(float(est.details["icp_fitness"])))
 
 
 def _log_fusion(rlog: RerunLog, name: str, strategy: str, result, view_estimates) -> None:
@@ -198,6 +201,7 @@ def _log_final(rlog: RerunLog, name: str, entries: dict, mesh, framing: Framing,
         frame = f"estimate_{name}_{mode}"
         ok = bool(e["success"])
         T = np.asarray(e["T_base_obj"])
+        color = SUCCESS if ok else FAILURE if e["success"] is False else UNJUDGED
         rlog.log(path, transform(T, BASE_FRAME, frame), static=True)
         rlog.log(
             f"{path}/mesh",
@@ -206,10 +210,13 @@ def _log_final(rlog: RerunLog, name: str, entries: dict, mesh, framing: Framing,
                 vertex_positions=mesh.vertices,
                 triangle_indices=mesh.faces,
                 vertex_normals=mesh.vertex_normals,
-                albedo_factor=[c / 255 for c in (SUCCESS if ok else FAILURE)] + [0.45],
+                albedo_factor=[c / 255 for c in color] + [0.45],
             ),  # fmt: skip
             static=True,
         )
+        if e["success"] is None:
+            rlog.text(f"{name} {mode}: an estimate (no ground truth to judge it)", frame=last_frame)
+            continue
         label = (
             f"{name} {mode}: {e['rot_err_deg']:.2f} deg, {e['trans_err_mm']:.2f} mm {'ok' if ok else 'FAIL'}"
         )
@@ -229,7 +236,7 @@ def _log_final(rlog: RerunLog, name: str, entries: dict, mesh, framing: Framing,
 def _log_scene_labels(rlog: RerunLog, results: dict, framing: Framing) -> None:
     """In the scene view, a label for each failed multi-view estimate."""
     failed = [(n, e["multi"]) for n, e in results.items()
-              if e["multi"]["T_base_obj"] is not None and not e["multi"]["success"]]  # fmt: skip
+              if e["multi"]["T_base_obj"] is not None and e["multi"]["success"] is False]  # fmt: skip
     texts = [f"{n} multi FAIL {e['rot_err_deg']:.1f} deg" for n, e in failed]
     spots = place_labels(framing.scene_eye, [np.asarray(e["T_base_obj"])[:3, 3] for _, e in failed], texts)
     for (n, _), text, spot in zip(failed, texts, spots, strict=True):
@@ -272,15 +279,16 @@ def _log_final_outlines(rlog: RerunLog, results: dict, seen: dict, truth, edges,
     for i, T_base_cam in sorted(cameras.items()):
         rlog.at(i)
         T_cam_base = inv_T(T_base_cam)
-        truth_px = outline_px(edges, T_cam_base @ truth.T_base_obj, K)
-        rlog.log(f"{IMAGE}/overlay/truth", rr.CoordinateFrame("camera_image"),
-                 rr.LineStrips2D(truth_px, colors=TRUTH, radii=0.5, labels=["truth"], show_labels=False))  # fmt: skip
+        if truth.T_base_obj is not None:
+            truth_px = outline_px(edges, T_cam_base @ truth.T_base_obj, K)
+            rlog.log(f"{IMAGE}/overlay/truth", rr.CoordinateFrame("camera_image"),
+                     rr.LineStrips2D(truth_px, colors=TRUTH, radii=0.5, labels=["truth"], show_labels=False))  # fmt: skip
         for name in names:
             multi = results[name]["multi"]
             if multi["T_base_obj"] is None:
                 continue
             px = outline_px(edges, T_cam_base @ np.asarray(multi["T_base_obj"]), K)
-            color = SUCCESS if multi["success"] else FAILURE
+            color = SUCCESS if multi["success"] else FAILURE if multi["success"] is False else UNJUDGED
             rlog.log(f"{IMAGE}/overlay/{name}/multi", rr.CoordinateFrame("camera_image"),
                      rr.LineStrips2D(px, colors=color, radii=0.6, labels=[f"{name} multi"], show_labels=False))  # fmt: skip
 
@@ -292,14 +300,20 @@ def estimates_markdown(name: str, entries: dict, diameter_m: float) -> str:
     for mode, e in modes.items():
         if e["T_base_obj"] is None:
             rows.append(f"| {mode} | no estimate | | | **no** |")
+        elif e["success"] is None:
+            rows.append(f"| {mode} | - | - | - | no truth |")
         else:
             ok = "ok" if e["success"] else "**FAIL**"
             rows.append(
                 f"| {mode} | {e['rot_err_deg']:.2f} | {e['trans_err_mm']:.2f} | {e['mssd_mm']:.2f} | {ok} |"
             )
     good = sum(bool(e["T_base_obj"] is not None and e["success"]) for e in modes.values())
+    judged = any(e["success"] is not None for e in modes.values())
+    verdict = (
+        f"{good} of {len(modes)} estimates succeed" if judged else f"{len(modes)} estimates, no ground truth"
+    )
     return (
-        f"### {name}: {good} of {len(modes)} estimates succeed\n\n" + "\n".join(rows) + "\n\n"
+        f"### {name}: {verdict}\n\n" + "\n".join(rows) + "\n\n"
         f"Success: MSSD < {100 * diameter_m:.1f} mm (0.1 x the diameter). In 3D: each estimate's "
         "model, green when it succeeds, red (and labelled) when not, over the truth; this frame's "
         f"candidates as points (the best {TOP_CANDIDATES} labelled with their scores) and its best "
@@ -317,6 +331,9 @@ def summary_markdown(results: dict) -> str:
         for mode, e in _modes(entries).items():
             if e["T_base_obj"] is None:
                 lines.append(f"| {name} | {mode} | no estimate: {e['no_estimate_reason']} | | | | no |")
+                continue
+            if e["success"] is None:
+                lines.append(f"| {name} | {mode} | - | - | - | - | no ground truth |")
                 continue
             lines.append(
                 f"| {name} | {mode} | {e['rot_err_deg']:.3f} | {e['trans_err_mm']:.3f} | {e['add_s_mm']:.3f} | "

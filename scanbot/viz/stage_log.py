@@ -30,6 +30,8 @@ def log_scene(
         rlog.log_table(table_spec.center_xy_m, table_spec.size_xy_m, TABLE_THICKNESS_M)
     rlog.log_camera_model(intrinsics, T_tool_cam, {o["instance_id"]: o["model"] for o in objects})
     for o, rgb in zip(objects, colors, strict=True):
+        if o["T_base_obj_gt"] is None:  # a recording without ground truth: where it is is the question
+            continue
         info = get_model(o["model"], models_dir)
         rlog.log_object(o["instance_id"], info.name, load_mesh(info), np.asarray(o["T_base_obj_gt"]), rgb)
 

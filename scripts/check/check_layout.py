@@ -25,7 +25,7 @@ LAYERS = (
     ("scanbot.estimators", "scanbot.fusion"),
     ("scanbot.evaluation",),
     ("scanbot.viz",),
-    ("scanbot.stages", "scanbot.bop"),
+    ("scanbot.stages", "scanbot.bop", "scanbot.rosbag"),
     ("scanbot.experiments", "scanbot.commands"),
     ("scanbot.cli", "scanbot.cli_parser"),
 )
