@@ -235,6 +235,34 @@ def _cmd_export_rosbag(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_add_model(args: argparse.Namespace) -> int:
+    from scanbot.add_model import add_model
+
+    added = add_model(
+        args.mesh, args.name, up=args.up, scale=args.scale, directory=args.models_dir, replace=args.replace
+    )
+    for note in added.notes:
+        print(f"note: {note}")
+    sx, sy, sz = added.size_mm
+    found = len(added.symmetries_discrete) + len(added.symmetries_continuous)
+    kinds = (
+        ", ".join(
+            [f"{len(added.symmetries_discrete)} discrete"] * bool(added.symmetries_discrete)
+            + [f"continuous about {', '.join(str(a['axis']) for a in added.symmetries_continuous)}"]
+            * bool(added.symmetries_continuous)
+        )
+        or "none"
+    )
+    print(f"{added.name} (obj_id {added.obj_id}): {sx:.1f} x {sy:.1f} x {sz:.1f} mm, diameter {added.diameter_mm:.1f} mm, "
+          f"symmetries: {kinds}{' (check them in the preview)' if found else ''}")  # fmt: skip
+    print(
+        f"-> {added.mesh_path}, {added.mesh_path.parent / 'models_info.json'}; preview {added.preview_path}"
+    )
+    print(f"run it: scanbot run scenes/default.yaml --set objects.0.model={added.name}"
+          + ("" if args.models_dir is None else f"  (with SCANBOT_MODELS_DIR={args.models_dir})"))  # fmt: skip
+    return 0
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from scanbot.bop.evaluate import evaluate_bop_results, evaluation_table
 
@@ -257,6 +285,7 @@ COMMANDS = {
     "config": _cmd_config,
     "export-bop": _cmd_export_bop,
     "export-rosbag": _cmd_export_rosbag,
+    "add-model": _cmd_add_model,
     "evaluate": _cmd_evaluate,
 }
 

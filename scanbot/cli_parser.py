@@ -168,6 +168,24 @@ def build_parser() -> argparse.ArgumentParser:
         help="depth in metres as float (default; exact) or in millimetres as uint16 (rounded to 1 mm)",
     )  # fmt: skip
 
+    add = sub.add_parser(
+        "add-model", help="make a raw mesh a catalogue entry: mm, +z up, centred, symmetries found, a preview"
+    )
+    add.add_argument("mesh", type=Path, help="a PLY, STL or OBJ file (several parts allowed)")
+    add.add_argument("--name", required=True, help="the entry's name (objects.0.model in a scenario)")
+    add.add_argument("--up", default="z", choices=("z", "-z", "y", "-y", "x", "-x"),
+                     help="the mesh's axis that points up when the object stands on the table (default z)")  # fmt: skip
+    add.add_argument(
+        "--scale", type=float, default=1.0, help="mesh units to millimetres (1000 for metres; default 1)"
+    )
+    add.add_argument(
+        "--models-dir", type=Path, default=None,
+        help="the catalogue folder to add it to (default: $SCANBOT_MODELS_DIR, else the repository's models/)",
+    )  # fmt: skip
+    add.add_argument(
+        "--replace", action="store_true", help="replace an entry of the same name (its obj_id kept)"
+    )
+
     ev = sub.add_parser(
         "evaluate", help="score an external method's BOP19 result CSV against a run's ground truth"
     )

@@ -30,7 +30,15 @@ from scipy.spatial.distance import pdist
 
 from scanbot.errors import ModelError, ScanbotWarning
 from scanbot.geometry.symmetry import symmetry_transforms
-from scanbot.lazy import import_open3d
+from scanbot.model_checks import (
+    SYMMETRY_EXACT,
+    SYMMETRY_TOLERANCE,
+    continuous_samples,
+    defect_cost,
+    mesh_defects,
+    scale_hint,
+    symmetry_deviations,
+)
 
 MM_TO_M = 1e-3
 MESH_SUFFIXES = (".ply", ".stl", ".obj")
@@ -59,6 +67,8 @@ class ModelInfo:
     size_m: tuple[float, float, float]
     symmetries_discrete: tuple[np.ndarray, ...]
     symmetries_continuous: tuple[tuple[np.ndarray, np.ndarray], ...]
+    # how far (x the diameter) a declared symmetry may move the mesh's surface (model_checks)
+    symmetry_tolerance: float = SYMMETRY_TOLERANCE
 
     @property
     def centre_m(self) -> np.ndarray:
@@ -170,7 +180,9 @@ def _parse_entry(name: str, entry: dict, directory: Path, info_path: Path, posit
         raise ModelError(
             f"{where}: symmetries must be flattened 4x4 matrices (mm) and {{axis, offset}} maps ({exc})"
         ) from None
+    tolerance = _number(entry, "symmetry_tolerance", where)
     return ModelInfo(
+        symmetry_tolerance=SYMMETRY_TOLERANCE if tolerance is None else tolerance,
         name=name,
         obj_id=int(entry.get("obj_id", position)),
         mesh_path=mesh_path,
@@ -307,21 +319,27 @@ def check_models(names: list[str], directory: Path | None = None) -> None:
                     f"{where} says {name} is {said:.4g} mm across, the mesh is {seen:.4g} mm: "
                     "models_info.json must be in mm (BOP units)"
                 )
-            if _plausible(said) and not _plausible(seen):
-                hint = " (is it in metres? scale it by 1000)" if seen < lo else " (is it in micrometres?)"
+            hint = scale_hint(seen, _plausible, said)
+            if hint or (_plausible(said) and not _plausible(seen)):
                 raise ModelError(
                     f"the mesh of {name} ({info.mesh_path.name}) is {seen:.4g} mm across, {where} says "
-                    f"{said:.4g} mm: the mesh must be in mm{hint}"
+                    f"{said:.4g} mm: the mesh must be in mm.{hint}"
                 )
             raise ModelError(
                 f"{where} says {name} is {said:.4g} mm across, the mesh is {seen:.4g} mm: fix 'diameter' "
                 "(BOP: the largest distance between two vertices, in mm)"
             )
         if not _plausible(seen):
-            unit = "metres" if seen < lo else "micrometres"
             raise ModelError(
                 f"{name} is {seen:.4g} mm across (mesh and models_info.json agree): a table-top object "
-                f"is {lo:g}-{hi:g} mm; BOP models are in mm, are these in {unit}?"
+                f"is {lo:g}-{hi:g} mm, and BOP models are in mm.{scale_hint(seen, _plausible)}"
+            )
+        defects = mesh_defects(mesh_mm)
+        if defects:
+            warnings.warn(
+                f"the mesh of {name} ({info.mesh_path.name}) has {defects}: {defect_cost()}",
+                ScanbotWarning,
+                stacklevel=2,
             )
         stated = dict(zip(EXTENT_FIELDS, [v / MM_TO_M for v in (*info.min_m, *info.size_m)], strict=True))
         for key in EXTENT_FIELDS:
@@ -334,28 +352,34 @@ def check_models(names: list[str], directory: Path | None = None) -> None:
 
 
 def _check_symmetries(info: ModelInfo, mesh_mm: trimesh.Trimesh, where: str) -> None:
-    """Each declared symmetry maps the surface onto itself within 1 % of the diameter."""
-    o3d = import_open3d()  # only here: the catalogue is otherwise light to import
-
-    samples, _ = trimesh.sample.sample_surface(mesh_mm, 200, seed=0)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(np.asarray(mesh_mm.vertices), dtype=o3d.core.float32),
-        o3d.core.Tensor(np.asarray(mesh_mm.faces), dtype=o3d.core.uint32),
-    )
-    checks = [(f"symmetries_discrete[{i}]", S) for i, S in enumerate(info.symmetries_discrete)]
+    """Each declared symmetry maps the surface onto itself: within 1 % of the diameter it is
+    exact; within the entry's ``symmetry_tolerance`` accepted with a warning (a coarse mesh of a
+    symmetric object); beyond, refused (scanbot.model_checks)."""
+    checks = [(f"symmetries_discrete[{i}]", S.copy()) for i, S in enumerate(info.symmetries_discrete)]
+    for S in (S for _, S in checks):
+        S[:3, 3] /= MM_TO_M  # the mesh is in mm
     for i, (axis, offset) in enumerate(info.symmetries_continuous):
-        for angle in (0.7, 2.1, 4.0):
-            R = trimesh.transformations.rotation_matrix(angle, axis)[:3, :3]
-            T = np.eye(4)
-            T[:3, :3], T[:3, 3] = R, offset - R @ offset
+        for angle, T in continuous_samples(axis, offset / MM_TO_M):
             checks.append((f"symmetries_continuous[{i}] (at {np.degrees(angle):.0f} deg)", T))
-    limit_mm = AGREEMENT * info.diameter_m / MM_TO_M
-    for label, S in checks:
-        moved = np.asarray(samples) @ S[:3, :3].T + S[:3, 3] / MM_TO_M
-        dist = scene.compute_distance(o3d.core.Tensor(moved, dtype=o3d.core.float32)).numpy()
-        if dist.max() > limit_mm:
+    diameter_mm = info.diameter_m / MM_TO_M
+    worst: dict[str, float] = {}
+    for label, moved_mm in symmetry_deviations(mesh_mm, checks, samples=200):
+        key = label.split(" (")[0]
+        worst[key] = max(worst.get(key, 0.0), moved_mm)
+    for label, moved_mm in worst.items():
+        share = moved_mm / diameter_mm
+        if share > info.symmetry_tolerance:
             raise ModelError(
-                f"{where}: {label} of {info.name} moves its surface up to {dist.max():.3g} mm off itself "
-                f"(more than 1 % of the diameter): fix it (T_obj_obj' in mm, about the model's own origin)"
+                f"{where}: {label} of {info.name} moves its surface up to {moved_mm:.3g} mm off itself "
+                f"({100 * share:.1f} % of the diameter, beyond the {100 * info.symmetry_tolerance:g} % a coarse mesh "
+                "may miss by): fix it (T_obj_obj' in mm, about the model's own origin), or raise the entry's "
+                "'symmetry_tolerance' if the mesh is that coarse"
+            )
+        if share > SYMMETRY_EXACT:
+            warnings.warn(
+                f"{where}: {label} of {info.name} moves its faceted surface up to {moved_mm:.3g} mm off itself "
+                f"({100 * share:.1f} % of the diameter): accepted as declared (the metrics use it); a finer mesh "
+                "would silence this",
+                ScanbotWarning,
+                stacklevel=3,
             )

@@ -88,7 +88,7 @@ ERRORS = [
         "models_info.json says pvc_tee is 0.1309 mm across, the mesh is 130.9 mm: models_info.json must be in mm",
     ),
     (metres_mesh, "the mesh of pvc_tee (pvc_tee.ply) is 0.1309 mm across"),
-    (metres_mesh, "the mesh must be in mm (is it in metres? scale it by 1000)"),
+    (metres_mesh, "the mesh must be in mm. The mesh looks in metres: times 1000 it is 130.9 mm across"),
     (truncated_stl, "pvc_tee.stl cannot be read (truncated?): the header promises"),
     (wrong_extent, "'size_y' of pvc_tee is 87.15 mm, the mesh's is 83 mm"),
 ]

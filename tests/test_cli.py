@@ -373,7 +373,7 @@ def test_version_and_every_option_has_help(capsys):
     commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     assert set(commands.choices) == {
         "scan", "calibrate", "reconstruct", "run", "compare", "config", "export-bop", "evaluate",
-        "export-rosbag",
+        "export-rosbag", "add-model",
     }  # fmt: skip
     for name, sub in commands.choices.items():
         for action in sub._actions:
@@ -419,7 +419,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def test_sigterm_stops_the_run_and_its_worker_process_and_leaves_nothing_half_written(tmp_path):
+def test_sigterm_stops_the_run_and_its_worker_process_and_leaves_nothing_half_written(tmp_path, monkeypatch):
     import os
     import signal
     import subprocess
@@ -439,8 +439,8 @@ def test_sigterm_stops_the_run_and_its_worker_process_and_leaves_nothing_half_wr
     deadline = time.monotonic() + 60
     while not _children(proc.pid) and time.monotonic() < deadline:  # the worker process, spawned first
         time.sleep(0.1)
-    while not (out / "calibration").exists() and time.monotonic() < deadline:
-        time.sleep(0.1)  # past the imports and the catalogue check: into the calibration or the scan
+    while not list(tmp_path.glob("run/.scan.tmp-*")) and time.monotonic() < deadline:
+        time.sleep(0.05)  # mid-scan: the scan's frames are being written to their hidden folder
     children = _children(proc.pid)
     assert children and proc.poll() is None, (children, proc.poll())
     proc.send_signal(signal.SIGTERM)
@@ -455,6 +455,10 @@ def test_sigterm_stops_the_run_and_its_worker_process_and_leaves_nothing_half_wr
     assert not (out / "results.json").exists()
     hidden = [p for p in tmp_path.rglob(".*") if ".tmp-" in p.name]
     assert hidden == [], hidden
+    # what it leaves (the calibration) is whole: the next run into the folder accepts and reuses it
+    monkeypatch.setenv("SCANBOT_CACHE_DIR", env["SCANBOT_CACHE_DIR"])
+    assert main(argv[1:]) == 0
+    assert (out / "results.json").is_file()
 
 
 def test_an_interrupt_inside_an_import_counts_as_the_interrupt():

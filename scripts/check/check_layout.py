@@ -26,7 +26,7 @@ LAYERS = (
     ("scanbot.evaluation",),
     ("scanbot.viz",),
     ("scanbot.stages", "scanbot.bop", "scanbot.rosbag"),
-    ("scanbot.experiments", "scanbot.commands"),
+    ("scanbot.experiments", "scanbot.commands", "scanbot.add_model"),
     ("scanbot.cli", "scanbot.cli_parser"),
 )
 
