@@ -148,6 +148,22 @@ def _number(value: float | None, width: int, digits: int = 3) -> str:
     return f"{'-':>{width}}" if value is None else f"{value:>{width}.{digits}f}"
 
 
+def estimate_poses(payload: dict) -> dict[str, np.ndarray]:
+    """Every estimate of a results.json payload that has a pose, as T_base_obj by "estimator
+    mode" ("ppf single", "ppf ransac", ...): what two runs of one scan are compared by."""
+    out = {}
+    for name, entries in payload["estimators"].items():
+        modes = {k: v for k, v in entries.items() if k != "fusion"} | entries.get("fusion", {})
+        out.update(
+            {
+                f"{name} {m}": np.asarray(e["T_base_obj"])
+                for m, e in modes.items()
+                if e["T_base_obj"] is not None
+            }
+        )
+    return out
+
+
 def reference_frame(scan, estimation: EstimationSpec) -> int:
     """The single-view keyframe: ``estimation.single_frame``, else the middle keyframe."""
     keyframes = scan.keyframes

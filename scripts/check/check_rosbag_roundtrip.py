@@ -18,19 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-
-def poses(results: dict) -> dict[str, np.ndarray]:
-    out = {}
-    for name, entries in results["estimators"].items():
-        modes = {k: v for k, v in entries.items() if k != "fusion"} | entries.get("fusion", {})
-        out.update(
-            {
-                f"{name} {m}": np.asarray(e["T_base_obj"])
-                for m, e in modes.items()
-                if e["T_base_obj"] is not None
-            }
-        )
-    return out
+from scanbot.stages.results import estimate_poses
 
 
 def scanbot(*args: str) -> float:
@@ -50,13 +38,13 @@ def main() -> int:
     for scenario in args.scenarios:
         base = args.out / scenario.stem
         scanbot("run", str(scenario), "--out", str(base / "run"))
-        original = poses(json.loads((base / "run" / "results.json").read_text()))
+        original = estimate_poses(json.loads((base / "run" / "results.json").read_text()))
         for fmt in ("mcap", "sqlite3"):
             bag = base / f"bag-{fmt}"
             export_s = scanbot("export-rosbag", str(base / "run"), "--out", str(bag), "--format", fmt)
             size_mb = sum(f.stat().st_size for f in bag.iterdir()) / 1e6
             run_s = scanbot("run", str(scenario), "--scan", str(bag), "--out", str(base / f"again-{fmt}"))
-            again = poses(json.loads((base / f"again-{fmt}" / "results.json").read_text()))
+            again = estimate_poses(json.loads((base / f"again-{fmt}" / "results.json").read_text()))
             assert original.keys() == again.keys()
             worst = max(float(np.abs(original[k] - again[k]).max()) for k in original)
             rows.append((scenario.stem, fmt, len(original), worst, size_mb, export_s, run_s))

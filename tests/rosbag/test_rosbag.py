@@ -21,24 +21,11 @@ from scanbot.errors import BagError
 from scanbot.evaluation.metrics import pose_errors
 from scanbot.models import get_model, load_mesh
 from scanbot.rosbag.read import import_rosbag
+from scanbot.stages.results import estimate_poses
 from tests.rosbag.realsense_bag import write_realsense_bag
 from tests.test_cli import SMALL_RUN, verify_rrd, write_scenario
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "rosbag.md"
-
-
-def poses(results: dict) -> dict[str, np.ndarray]:
-    out = {}
-    for name, entries in results["estimators"].items():
-        modes = {k: v for k, v in entries.items() if k != "fusion"} | entries.get("fusion", {})
-        out.update(
-            {
-                f"{name} {m}": np.asarray(e["T_base_obj"])
-                for m, e in modes.items()
-                if e["T_base_obj"] is not None
-            }
-        )
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +53,7 @@ def test_a_run_exported_and_run_from_its_bag_gives_the_same_estimates(run, stora
     assert "the bag's /tf_static" in capsys.readouterr().err
     original = json.loads((tmp / "run" / "results.json").read_text())
     again = json.loads((tmp / f"again-{storage}" / "results.json").read_text())
-    a, b = poses(original), poses(again)
+    a, b = estimate_poses(original), estimate_poses(again)
     assert a.keys() == b.keys() and len(a) > 10
     worst = max(np.abs(a[k] - b[k]).max() for k in a)
     assert worst < 1e-9, f"estimates differ by {worst:.2e}"
