@@ -12,7 +12,6 @@ at that image's stamp.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from pathlib import Path
 
@@ -20,7 +19,7 @@ import numpy as np
 
 from scanbot.errors import BagError
 from scanbot.geometry.se3 import quat_wxyz_from_R
-from scanbot.io import temporary_path
+from scanbot.io import replace_path, temporary_path
 from scanbot.lazy import lazy_module
 from scanbot.robot_description import JOINT_NAMES
 from scanbot.rosbag import topics as tp
@@ -126,8 +125,11 @@ def export_rosbag(source: Path, out: Path, *, fmt: str = "mcap", depth_encoding:
     if depth_encoding not in DEPTH_ENCODINGS:
         raise BagError(f"--depth {depth_encoding!r}: choose {' or '.join(DEPTH_ENCODINGS)}")
     out = Path(out)
-    if out.exists():
-        raise BagError(f"{out} exists: the bag is written to a new folder (remove it or pick another --out)")
+    if out.exists() and not (out.is_dir() and (out / "metadata.yaml").is_file()):
+        raise BagError(
+            f"{out} exists and is no bag: the bag is written to a new folder, or replaces a bag (remove it or "
+            "pick another --out)"
+        )
     scan_dir, handeye_path = scan_source(source)
     scan = load_scan(scan_dir)
     if not scan.has_robot:
@@ -142,7 +144,7 @@ def export_rosbag(source: Path, out: Path, *, fmt: str = "mcap", depth_encoding:
     staging.mkdir(parents=True)
     try:
         counts = _write(scan, handeye, staging / out.name, fmt, depth_encoding, notes)
-        os.replace(staging / out.name, out)
+        replace_path(staging / out.name, out)  # a bag there before: replaced whole
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return {"bag": str(out), "format": fmt, "topics": counts, "notes": notes}

@@ -235,8 +235,15 @@ def test_what_is_no_bag_is_refused_by_the_cli(run, tmp_path, capsys):
 def test_export_refuses_an_existing_folder_and_a_bad_format(run, tmp_path, capsys):
     tmp, _ = run
     (tmp_path / "there").mkdir()
+    (tmp_path / "there" / "mine.txt").write_text("a user's file")
     assert main(["export-rosbag", str(tmp / "run"), "--out", str(tmp_path / "there")]) == 2
-    assert "exists" in capsys.readouterr().err
+    assert "exists and is no bag" in capsys.readouterr().err
+    assert (tmp_path / "there" / "mine.txt").is_file()
+    # a bag there before is replaced whole (the same command run again)
+    bag = tmp_path / "again.bag"
+    assert main(["export-rosbag", str(tmp / "run"), "--out", str(bag), "--format", "sqlite3"]) == 0
+    assert main(["export-rosbag", str(tmp / "run"), "--out", str(bag)]) == 0
+    assert sorted(p.suffix for p in bag.iterdir()) == [".mcap", ".yaml"]
     with pytest.raises(SystemExit):
         main(["export-rosbag", str(tmp / "run"), "--out", str(tmp_path / "x"), "--format", "zip"])
 
