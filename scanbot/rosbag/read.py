@@ -13,6 +13,7 @@ names that are not the UR's, an encoding scanbot does not decode.
 from __future__ import annotations
 
 import json
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -60,6 +61,16 @@ def recorded_handeye(meta: dict) -> dict:
         "error_translation_mm": None if error is None else float(np.linalg.norm(error[:3, 3]) * 1000),
         "error_rotation_deg": None if error is None else float(np.degrees(rotation_angle(error[:3, :3]))),
     }
+
+
+def _rosbag2_path(bag: Path, spare: Path) -> Path:
+    """The path to hand rosbags: it takes any path ending in .bag for a ROS 1 file, so a rosbag2
+    folder named so (out/default.bag) is passed by a link of another name in ``spare``."""
+    if bag.is_dir() and bag.suffix == ".bag":
+        link = spare / "rosbag2"
+        link.symlink_to(bag.resolve(), target_is_directory=True)
+        return link
+    return bag
 
 
 def _ns(header) -> int:
@@ -196,10 +207,12 @@ def import_rosbag(bag: Path, scenario: Scenario, out_dir: Path) -> tuple[Path, l
     bag = Path(bag)
     spec = scenario.rosbag
     notes: list[str] = []
+    alias = tempfile.TemporaryDirectory(prefix="scanbot-bag-")
     try:
-        reader = highlevel.AnyReader([bag])
+        reader = highlevel.AnyReader([_rosbag2_path(bag, Path(alias.name))])
         reader.open()
     except Exception as exc:  # rosbags raises its own errors for a file that is no bag
+        alias.cleanup()
         raise BagError(f"{bag} does not open as a ROS 2 bag ({type(exc).__name__}: {exc})") from None
     try:
         status(f"rosbag: reading {bag.name}")
@@ -228,6 +241,7 @@ def import_rosbag(bag: Path, scenario: Scenario, out_dir: Path) -> tuple[Path, l
         _write_frames(reader, found, pairing, truth, header, keyframes, out_dir, intr)
     finally:
         reader.close()
+        alias.cleanup()
     if truth is None:
         notes.append(
             "the bag has no ground truth (a real cell's recording): results carry estimates, no errors"

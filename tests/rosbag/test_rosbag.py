@@ -42,7 +42,7 @@ def run(tmp_path_factory):
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_a_run_exported_and_run_from_its_bag_gives_the_same_estimates(run, storage, capsys):
     tmp, scenario = run
-    bag = tmp / f"bag-{storage}"
+    bag = tmp / f"run-{storage}.bag"  # a folder named *.bag, which rosbags would take for ROS 1
     assert main(["export-rosbag", str(tmp / "run"), "--out", str(bag), "--format", storage]) == 0
     printed = capsys.readouterr().out
     assert "/joint_states" in printed and "/tf_static" in printed
