@@ -148,8 +148,6 @@ def add_model(
     info_path = directory / "models_info.json"
     catalogue = json.loads(info_path.read_text()) if info_path.is_file() else {}
     old = catalogue.get(name)
-    if old is not None and not replace:
-        raise ModelError(f"{info_path} already has an entry '{name}': pick another --name, or pass --replace")
     mesh = load_raw(mesh_path)
     notes = []
     mesh.apply_scale(scale)
@@ -188,8 +186,18 @@ def add_model(
         "symmetries_discrete": [np.round(S, 9).ravel().tolist() for S in discrete],
         "symmetries_continuous": [{"axis": a.tolist(), "offset": [0, 0, 0]} for a in continuous],
     }
-    directory.mkdir(parents=True, exist_ok=True)
     out_mesh, preview = directory / f"{name}.ply", directory / f"{name}.png"
+    if old is not None and not replace:
+        # the same command again: nothing to do when it would write what is there
+        same = {**old, "obj_id": obj_id} == entry and out_mesh.is_file()
+        if same and out_mesh.read_bytes() == mesh.export(file_type="ply", encoding="binary"):
+            return Added(name, obj_id, out_mesh, preview, tuple(map(float, size)), float(across),
+                         entry["symmetries_discrete"], entry["symmetries_continuous"],
+                         [*notes, f"{info_path} already has this entry, unchanged"])  # fmt: skip
+        raise ModelError(
+            f"{info_path} already has another entry '{name}': pick another --name, or pass --replace"
+        )
+    directory.mkdir(parents=True, exist_ok=True)
     if out_mesh.exists() and not (old and old.get("file", f"{name}.ply") == out_mesh.name):
         raise ModelError(f"{out_mesh} exists (a file no entry names): remove it or pick another --name")
     with atomic_path(out_mesh, suffix=".ply") as tmp:

@@ -153,17 +153,14 @@ def test_add_model_refuses_bad_input_by_name(tmp_path, capsys):
     for argv, message in cases:
         assert main([*argv, "--models-dir", str(tmp_path / "cat")]) == 2
         assert message in capsys.readouterr().err
-    assert (
-        main(["add-model", str(tmp_path / "box.stl"), "--name", "box", "--models-dir", str(tmp_path / "cat")])
-        == 0
-    )
-    assert (
-        main(["add-model", str(tmp_path / "box.stl"), "--name", "box", "--models-dir", str(tmp_path / "cat")])
-        == 2
-    )
-    err = capsys.readouterr().err
-    assert "already has an entry 'box'" in err and "--replace" in err
+    add = ["add-model", str(tmp_path / "box.stl"), "--name", "box", "--models-dir", str(tmp_path / "cat")]
+    assert main(add) == 0
+    capsys.readouterr()
+    assert main(add) == 0 and "already has this entry, unchanged" in capsys.readouterr().out  # run again
     trimesh.creation.box((80.0, 40.0, 30.0)).export(tmp_path / "box.stl")
+    assert main(add) == 2  # another mesh under that name
+    err = capsys.readouterr().err
+    assert "already has another entry 'box'" in err and "--replace" in err
     argv = [
         "add-model",
         str(tmp_path / "box.stl"),
