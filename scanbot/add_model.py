@@ -146,7 +146,14 @@ def add_model(
     if not scale > 0:
         raise ModelError(f"--scale {scale}: must be a positive factor (mesh units to millimetres)")
     info_path = directory / "models_info.json"
-    catalogue = json.loads(info_path.read_text()) if info_path.is_file() else {}
+    try:
+        catalogue = json.loads(info_path.read_text()) if info_path.is_file() else {}
+    except json.JSONDecodeError as exc:
+        raise ModelError(
+            f"{info_path} is not valid JSON ({exc}): fix it, or add the model to another --models-dir"
+        ) from None
+    if not isinstance(catalogue, dict):
+        raise ModelError(f"{info_path} must map model names to entries: fix it, or use another --models-dir")
     old = catalogue.get(name)
     mesh = load_raw(mesh_path)
     notes = []

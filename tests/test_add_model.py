@@ -150,6 +150,15 @@ def test_add_model_refuses_bad_input_by_name(tmp_path, capsys):
             "must be a positive factor",
         ),
     ]
+    (tmp_path / "broken").mkdir()
+    (tmp_path / "broken" / "models_info.json").write_text("{not json")
+    assert (
+        main(
+            ["add-model", str(tmp_path / "box.stl"), "--name", "x", "--models-dir", str(tmp_path / "broken")]
+        )
+        == 2
+    )
+    assert "is not valid JSON" in capsys.readouterr().err
     for argv, message in cases:
         assert main([*argv, "--models-dir", str(tmp_path / "cat")]) == 2
         assert message in capsys.readouterr().err
