@@ -85,20 +85,20 @@ class Messages:
             velocity=np.zeros(0), effort=np.zeros(0),
         )  # fmt: skip
 
+    def _parts(self, T: np.ndarray, vector: str) -> tuple:
+        """T's translation as a ``vector`` message and its rotation as a Quaternion."""
+        T = np.asarray(T)
+        w, x, y, z = quat_wxyz_from_R(T[:3, :3])
+        t = self.t[f"geometry_msgs/msg/{vector}"](x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3]))
+        return t, self.t["geometry_msgs/msg/Quaternion"](x=float(x), y=float(y), z=float(z), w=float(w))
+
     def pose(self, T: np.ndarray):
-        w, x, y, z = quat_wxyz_from_R(np.asarray(T)[:3, :3])
-        point = self.t["geometry_msgs/msg/Point"](x=float(T[0][3]), y=float(T[1][3]), z=float(T[2][3]))
-        q = self.t["geometry_msgs/msg/Quaternion"](x=float(x), y=float(y), z=float(z), w=float(w))
+        point, q = self._parts(T, "Point")
         return self.t["geometry_msgs/msg/Pose"](position=point, orientation=q)
 
     def transform(self, ns: int, parent: str, child: str, T: np.ndarray):
-        w, x, y, z = quat_wxyz_from_R(np.asarray(T)[:3, :3])
-        tr = self.t["geometry_msgs/msg/Transform"](
-            translation=self.t["geometry_msgs/msg/Vector3"](
-                x=float(T[0][3]), y=float(T[1][3]), z=float(T[2][3])
-            ),
-            rotation=self.t["geometry_msgs/msg/Quaternion"](x=float(x), y=float(y), z=float(z), w=float(w)),
-        )
+        vector, q = self._parts(T, "Vector3")
+        tr = self.t["geometry_msgs/msg/Transform"](translation=vector, rotation=q)
         return self.t["geometry_msgs/msg/TransformStamped"](
             header=self.header(ns, parent), child_frame_id=child, transform=tr
         )

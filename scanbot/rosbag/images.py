@@ -20,7 +20,6 @@ DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
 # compressed_depth_image_transport's ConfigHeader: int32 compression format, float32
 # depthQuantA, float32 depthQuantB; then the PNG
 DEPTH_HEADER = struct.Struct("<iff")
-PNG_FORMAT = 0
 
 
 def colour_rgb(msg, topic: str) -> np.ndarray:
@@ -85,8 +84,6 @@ def _compressed_depth(msg, topic: str) -> np.ndarray:
     return depth
 
 
-def compress_depth_png(depth_mm: np.ndarray) -> bytes:
-    """compressedDepth of a 16UC1 millimetre image (header, then the PNG)."""
-    ok, png = cv2.imencode(".png", depth_mm.astype(np.uint16))
-    assert ok
-    return DEPTH_HEADER.pack(PNG_FORMAT, 0.0, 0.0) + png.tobytes()
+def instance_ids(msg) -> np.ndarray:
+    """A mono16 mask message (the simulator's truth) as (h, w) uint16 instance ids."""
+    return np.asarray(rosbags_image.message_to_cvimage(msg)).astype(np.uint16)

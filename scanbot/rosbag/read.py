@@ -29,7 +29,7 @@ from scanbot.lazy import lazy_module
 from scanbot.progress import status
 from scanbot.robot_description import JOINT_NAMES
 from scanbot.rosbag import topics as tp
-from scanbot.rosbag.images import colour_rgb, depth_m
+from scanbot.rosbag.images import colour_rgb, depth_m, instance_ids
 from scanbot.rosbag.pairing import Pairing, pair
 from scanbot.scan_io import DEPTH_SCALE_M, SCAN_FORMAT, ScanWriter
 from scanbot.sim.scan import Frame, keyframe_indices
@@ -77,13 +77,8 @@ def _ns(header) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-def _pose_T(pose) -> np.ndarray:
-    q, p = pose.orientation, pose.position
-    return make_T(R_from_quat_wxyz(np.array([q.w, q.x, q.y, q.z])), np.array([p.x, p.y, p.z]))
-
-
-def _transform_T(tr) -> np.ndarray:
-    q, p = tr.rotation, tr.translation
+def _T(q, p) -> np.ndarray:
+    """A Quaternion and a Point / Vector3 message as a 4x4 transform."""
     return make_T(R_from_quat_wxyz(np.array([q.w, q.x, q.y, q.z])), np.array([p.x, p.y, p.z]))
 
 
@@ -151,13 +146,16 @@ def survey(reader, spec) -> BagContents:
             found.info = found.info or msg
         elif topic == tm.tf_static:
             for t in msg.transforms:
-                found.static_tf[t.child_frame_id] = (t.header.frame_id, _transform_T(t.transform))
+                found.static_tf[t.child_frame_id] = (
+                    t.header.frame_id,
+                    _T(t.transform.rotation, t.transform.translation),
+                )
         elif topic == tp.TRUTH_SCAN:
             found.truth = json.loads(msg.data)
         elif topic == tp.TRUTH_CAMERA:
-            found.truth_camera[_ns(msg.header)] = _pose_T(msg.pose)
+            found.truth_camera[_ns(msg.header)] = _T(msg.pose.orientation, msg.pose.position)
         elif topic == tp.TRUTH_OBJECTS:
-            found.truth_objects[_ns(msg.header)] = [_pose_T(p) for p in msg.poses]
+            found.truth_objects[_ns(msg.header)] = [_T(p.orientation, p.position) for p in msg.poses]
         elif topic == tp.TRUTH_JOINTS:
             found.truth_joints[_ns(msg.header)] = np.asarray(msg.position, float)[
                 _joint_order(list(msg.name), topic)
@@ -310,7 +308,9 @@ def _write_frames(reader, found, pairing, truth, header, keyframes, out_dir, int
     """The second pass: decode the paired images and write the scan."""
     tm = found.topics
     colour_at = {ns: i for i, ns in enumerate(pairing.colour_ns)}
-    depth_wanted = {found.depth_ns[j]: i for i, j in enumerate(pairing.depth_index)}
+    depth_for: dict[int, list[int]] = {}  # a depth image's stamp -> the frames it pairs with
+    for i, j in enumerate(pairing.depth_index):
+        depth_for.setdefault(found.depth_ns[j], []).append(i)
     conns = [c for c in reader.connections if c.topic in (tm.colour, tm.depth, tp.TRUTH_MASK)]
     colour: dict[int, np.ndarray] = {}
     depth: dict[int, np.ndarray] = {}
@@ -323,14 +323,11 @@ def _write_frames(reader, found, pairing, truth, header, keyframes, out_dir, int
             ns = _ns(msg.header)
             if conn.topic == tm.colour and ns in colour_at:
                 colour[colour_at[ns]] = colour_rgb(msg, conn.topic)
-            elif conn.topic == tm.depth and ns in depth_wanted:
-                for i, j in enumerate(pairing.depth_index):
-                    if found.depth_ns[j] == ns:
-                        depth[i] = depth_m(msg, conn.topic)
+            elif conn.topic == tm.depth and ns in depth_for:
+                decoded = depth_m(msg, conn.topic)  # once, for every frame it pairs with
+                depth.update({i: decoded for i in depth_for[ns]})
             elif conn.topic == tp.TRUTH_MASK and truth is not None and ns in colour_at:
-                from scanbot.rosbag.images import rosbags_image
-
-                masks[colour_at[ns]] = np.asarray(rosbags_image.message_to_cvimage(msg)).astype(np.uint16)
+                masks[colour_at[ns]] = instance_ids(msg)
             while written in colour and written in depth and (truth is None or written in masks):
                 writer.add(_frame(written, pairing, found, truth, colour.pop(written), depth.pop(written),
                                   masks.pop(written, None), written in keys, intr))  # fmt: skip
