@@ -16,6 +16,7 @@ import numpy as np
 import trimesh
 
 from scanbot.errors import ModelError
+from scanbot.geometry.winding import orient_outward
 from scanbot.io import atomic_path, write_json
 from scanbot.model_checks import SYMMETRY_EXACT, SurfaceDistance, defect_cost, mesh_defects, scale_hint
 from scanbot.models import MESH_SUFFIXES, PLAUSIBLE_DIAMETER_MM, diameter, models_dir
@@ -174,6 +175,9 @@ def add_model(
     if mesh.is_watertight and mesh.volume < 0:
         mesh.invert()
         notes.append("the mesh was inside out (faces wound clockwise): turned right")
+    turned, share = orient_outward(mesh)
+    if turned:
+        notes.append(f"{turned} faces ({share:.1%} of the surface) were wound inward: turned outward")
     defects = mesh_defects(mesh)
     if defects:
         notes.append(f"the mesh has {defects}: {defect_cost()}")

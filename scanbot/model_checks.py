@@ -1,6 +1,6 @@
 """What the catalogue check says about a mesh beyond its size (docs/models.md): a size off by a
 round factor (a unit, or a URDF / MJCF ``<mesh scale>`` the file lost), holes and separate parts,
-and declared symmetries the mesh only approximates.
+declared symmetries the mesh only approximates, and a truncated STL.
 
 A declared symmetry that moves the surface by up to ``SYMMETRY_EXACT`` of the diameter is taken
 as exact; up to the entry's ``symmetry_tolerance`` (default ``SYMMETRY_TOLERANCE``) it is
@@ -9,6 +9,9 @@ real object is symmetric, the mesh only nearly); beyond it, it is refused as wro
 """
 
 from __future__ import annotations
+
+import struct
+from pathlib import Path
 
 import numpy as np
 import trimesh
@@ -108,3 +111,19 @@ def continuous_samples(axis: np.ndarray, offset_mm: np.ndarray) -> list[tuple[fl
         T[:3, :3], T[:3, 3] = R, offset_mm - R @ offset_mm
         out.append((angle, T))
     return out
+
+
+def truncated_stl(path: Path) -> str | None:
+    """Why a binary STL is shorter than its header says, or None."""
+    if path.suffix.lower() != ".stl":
+        return None
+    data = path.read_bytes()
+    if data[:5].lower() == b"solid" and b"facet" in data[:512]:  # ASCII
+        return None if b"endsolid" in data[-512:] else "the ASCII STL has no 'endsolid'"
+    if len(data) < 84:
+        return f"{len(data)} bytes, shorter than a binary STL header (84)"
+    (count,) = struct.unpack("<I", data[80:84])
+    expected = 84 + 50 * count
+    if len(data) < expected:
+        return f"the header promises {count} triangles ({expected} bytes), the file has {len(data)} bytes"
+    return None

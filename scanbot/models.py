@@ -10,7 +10,8 @@ The catalogue protects its users: ``check_models`` runs when a command starts, b
 and answers every classic mistake clearly (a mesh or models_info.json in metres, a truncated
 file, fields that disagree with the mesh). An entry is parsed only when it is used, so a broken
 entry never blocks another model; a missing diameter or extent is computed from the mesh; an
-inside-out mesh is turned right with a warning. The model frame is the user's: any origin works.
+inside-out mesh, or patches of faces wound inward, are turned right with a warning. The model
+frame is the user's: any origin works.
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import struct
 import warnings
 from dataclasses import dataclass
 from functools import lru_cache
@@ -30,6 +30,7 @@ from scipy.spatial.distance import pdist
 
 from scanbot.errors import ModelError, ScanbotWarning
 from scanbot.geometry.symmetry import symmetry_transforms
+from scanbot.geometry.winding import orient_outward
 from scanbot.model_checks import (
     SYMMETRY_EXACT,
     SYMMETRY_TOLERANCE,
@@ -38,6 +39,7 @@ from scanbot.model_checks import (
     mesh_defects,
     scale_hint,
     symmetry_deviations,
+    truncated_stl,
 )
 
 MM_TO_M = 1e-3
@@ -45,6 +47,12 @@ MESH_SUFFIXES = (".ply", ".stl", ".obj")
 PLAUSIBLE_DIAMETER_MM = (5.0, 1000.0)  # a table-top object
 AGREEMENT = 0.01  # models_info.json and the mesh agree within 1 %
 EXTENT_FIELDS = ("min_x", "min_y", "min_z", "size_x", "size_y", "size_z")
+
+
+# how a mesh file becomes the mesh scanbot uses; a change here must change what caches built
+# from it are keyed by. 2: inward-wound patches turned outward (scanbot.geometry.winding), and
+# a mesh that is not one closed surface sampled where it can be seen from outside
+MESH_READING = "scanbot-mesh/2"
 
 
 def models_dir() -> Path:
@@ -81,8 +89,11 @@ class ModelInfo:
         return symmetry_transforms(self.symmetries_discrete, self.symmetries_continuous)
 
     def file_hash(self) -> str:
-        """SHA-256 of the mesh file: the key for caches built from this model."""
-        return hashlib.sha256(self.mesh_path.read_bytes()).hexdigest()
+        """SHA-256 of the mesh file and of how scanbot reads it (MESH_READING): the key for
+        caches built from this model."""
+        h = hashlib.sha256(f"{MESH_READING}\n".encode())
+        h.update(self.mesh_path.read_bytes())
+        return h.hexdigest()
 
 
 def _read_info(directory: Path) -> tuple[dict, Path]:
@@ -237,18 +248,19 @@ def load_mesh_file(path: Path) -> trimesh.Trimesh:
     return _load(path)[0]
 
 
-def _load(path: Path) -> tuple[trimesh.Trimesh, bool]:
+def _load(path: Path) -> tuple[trimesh.Trimesh, bool, tuple[int, float]]:
     path = Path(path)
     return _load_mesh_cached(str(path), path.stat().st_mtime_ns if path.exists() else 0)
 
 
 @lru_cache(maxsize=32)
-def _load_mesh_cached(path: str, _mtime_ns: int) -> tuple[trimesh.Trimesh, bool]:
-    """The mesh and whether it was inside out."""
+def _load_mesh_cached(path: str, _mtime_ns: int) -> tuple[trimesh.Trimesh, bool, tuple[int, float]]:
+    """The mesh, whether it was inside out, and the faces of inward-wound patches turned
+    outward (count, share of the area; scanbot.geometry.winding)."""
     p = Path(path)
     if not p.is_file():
         raise ModelError(f"mesh file {p} is missing: restore it or fix 'file' in models_info.json")
-    truncated = _truncated_stl(p)
+    truncated = truncated_stl(p)
     if truncated:
         raise ModelError(f"mesh file {p} cannot be read (truncated?): {truncated}; export it again")
     try:
@@ -266,23 +278,7 @@ def _load_mesh_cached(path: str, _mtime_ns: int) -> tuple[trimesh.Trimesh, bool]
     inside_out = bool(mesh.volume < 0)  # faces wound clockwise seen from outside: normals point inward
     if inside_out:
         mesh.invert()
-    return mesh, inside_out
-
-
-def _truncated_stl(path: Path) -> str | None:
-    """Why a binary STL is shorter than its header says, or None."""
-    if path.suffix.lower() != ".stl":
-        return None
-    data = path.read_bytes()
-    if data[:5].lower() == b"solid" and b"facet" in data[:512]:  # ASCII
-        return None if b"endsolid" in data[-512:] else "the ASCII STL has no 'endsolid'"
-    if len(data) < 84:
-        return f"{len(data)} bytes, shorter than a binary STL header (84)"
-    (count,) = struct.unpack("<I", data[80:84])
-    expected = 84 + 50 * count
-    if len(data) < expected:
-        return f"the header promises {count} triangles ({expected} bytes), the file has {len(data)} bytes"
-    return None
+    return mesh, inside_out, orient_outward(mesh)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -300,11 +296,19 @@ def check_models(names: list[str], directory: Path | None = None) -> None:
     ModelError naming the likely mistake (units, above all); warns of a mesh turned right."""
     for name in dict.fromkeys(names):
         info = get_model(name, directory)
-        mesh_mm, inside_out = _load(info.mesh_path)
+        mesh_mm, inside_out, (turned, share) = _load(info.mesh_path)
         if inside_out:
             warnings.warn(
                 f"mesh file {info.mesh_path} is inside out (its faces wind clockwise seen from outside, so "
                 "its normals point inward): scanbot turned it right; fix the file's winding to silence this",
+                ScanbotWarning,
+                stacklevel=2,
+            )
+        if turned:
+            warnings.warn(
+                f"mesh file {info.mesh_path} has {turned} of {len(mesh_mm.faces)} faces ({share:.1%} of its "
+                "surface) wound inward, their normals pointing into the part: scanbot turned them outward; "
+                f"'scanbot add-model' writes the mesh turned right",
                 ScanbotWarning,
                 stacklevel=2,
             )

@@ -103,6 +103,25 @@ def test_open_and_multi_part_meshes_are_named_with_what_that_costs(tmp_path):
         check_models(["two"], tmp_path / "cat")
 
 
+def test_a_mesh_assembled_from_patches_wound_both_ways_is_written_wound_outward(tmp_path):
+    # a housing as a CAD export leaves it: a box whose two ends and top were written inward
+    box = trimesh.creation.box((90.0, 25.0, 25.0))
+    n = box.face_normals
+    inward = (np.abs(n[:, 0]) > 0.5) | (n[:, 2] > 0.5)
+    faces = np.array(box.faces)
+    faces[inward] = faces[inward][:, ::-1]
+    trimesh.Trimesh(box.vertices, faces, process=False).export(tmp_path / "housing.stl")
+    added = add_model(tmp_path / "housing.stl", "housing", directory=tmp_path / "cat")
+    assert any(f"{inward.sum()} faces" in n and "wound inward: turned outward" in n for n in added.notes), (
+        added.notes
+    )
+    written = trimesh.load_mesh(tmp_path / "cat" / "housing.ply", process=False)
+    assert written.is_winding_consistent and written.volume == pytest.approx(90 * 25 * 25)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the entry it wrote needs no turning when read
+        check_models(["housing"], tmp_path / "cat")
+
+
 def _catalogue_with(tmp_path, mesh: trimesh.Trimesh, symmetry: dict, tolerance=None):
     cat = tmp_path / "cat"
     cat.mkdir()

@@ -135,6 +135,26 @@ def test_an_inside_out_mesh_is_turned_right_with_a_warning(tmp_path, catalogue, 
         assert code == 0 and "warning: mesh file" in text and "is inside out" in text, text
 
 
+def test_a_mesh_with_inward_wound_patches_is_turned_outward_with_a_warning(tmp_path, catalogue, capsys):
+    original = load_mesh(get_model("pvc_tee"))
+
+    def turn_one_end(mesh):  # the faces of one branch's end, wound inward as a CAD export may leave them
+        faces = np.array(mesh.faces)
+        end = mesh.triangles_center[:, 0] > mesh.bounds[1, 0] - 1.0
+        faces[end] = faces[end][:, ::-1]
+        mesh.faces = faces
+
+    edit_mesh(catalogue, "pvc_tee", turn_one_end)
+    with pytest.warns(
+        ScanbotWarning, match=r"has \d+ of 1976 faces \(\d+\.\d% of its surface\) wound inward"
+    ):
+        check_models(["pvc_tee"])
+    fixed = load_mesh(get_model("pvc_tee"))
+    assert np.allclose(fixed.face_normals, original.face_normals) and fixed.is_winding_consistent
+    code, text = run_cli(capsys, command("scan", write_scenario(tmp_path, SMALL_RUN), tmp_path / "scan"))
+    assert code == 0 and "wound inward" in text and "scanbot turned them outward" in text, text
+
+
 def offset_origin(models):
     """The tee's mesh moved 40 / -25 / 10 mm off its origin, models_info.json to match (the
     bounding box moves, and each symmetry S becomes shift . S . shift^-1)."""

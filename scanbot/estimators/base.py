@@ -26,6 +26,8 @@ import trimesh
 from scanbot.config.estimators import register_spec
 from scanbot.errors import ScanbotError, parse_name_list
 from scanbot.geometry.camera import Intrinsics
+from scanbot.geometry.outer_surface import outer_samples
+from scanbot.model_checks import mesh_defects
 from scanbot.models import ModelInfo, load_mesh
 from scanbot.perception.views import ObjectCloud, View
 
@@ -49,14 +51,18 @@ def model_cloud(info: ModelInfo, spacing_m: float = 0.0015) -> ModelCloud:
     key = (str(info.mesh_path), spacing_m)
     if key not in _MODEL_CLOUDS:
         mesh = load_mesh(info)
-        count = int(min(max(float(mesh.area) / spacing_m**2, 500), 50000))
+        area = float(mesh.area)
+        count = int(min(max(area / spacing_m**2, 500), 50000))
         points, face = trimesh.sample.sample_surface_even(mesh, count, seed=0)
+        normals = mesh.face_normals[face]
+        if mesh_defects(mesh):
+            # a mesh that is not one closed surface may hide parts and walls inside: only what
+            # can be seen from outside is sampled (and counts in the spacing)
+            outer = outer_samples(mesh, points, normals)
+            area *= outer.mean()
+            points, normals = points[outer], normals[outer]
         _MODEL_CLOUDS[key] = ModelCloud(
-            info,
-            np.asarray(points),
-            np.asarray(mesh.face_normals[face]),
-            np.asarray(mesh.vertices),
-            float(mesh.area),
+            info, np.asarray(points), np.asarray(normals), np.asarray(mesh.vertices), area
         )
     return _MODEL_CLOUDS[key]
 
