@@ -1,6 +1,10 @@
 """The main job of several checkouts of scanbot, run in turn on the same machine phase.
 
     python scripts/bench/bench_interleaved.py CHECKOUT [CHECKOUT ...] [--rounds 4] [--scenario scenes/default.yaml]
+        [--set KEY=VALUE ...]
+
+``--set`` is passed to every run (``--set objects.0.model=mug`` with SCANBOT_MODELS_DIR set: a
+mesh of one's own).
 
 Each round runs ``python -m scanbot.cli run SCENARIO`` once per checkout (a git worktree of an
 older commit, say: ``git worktree add /tmp/old c8d0b1a``), in the given order and the next round
@@ -33,10 +37,11 @@ sys.path.insert(0, str(ROOT / "scripts" / "check"))
 from diff_results import differences  # noqa: E402
 
 
-def run_once(checkout: Path, scenario: str, out: Path) -> tuple[float, float]:
+def run_once(checkout: Path, scenario: str, out: Path, settings: list[str]) -> tuple[float, float]:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "scanbot.cli", "run", scenario, "--out", str(out), "--quiet"],
+    sets = [arg for s in settings for arg in ("--set", s)]
+    subprocess.run([sys.executable, "-m", "scanbot.cli", "run", scenario, *sets, "--out", str(out), "--quiet"],
                    cwd=checkout, check=True, stdout=subprocess.DEVNULL, env={**os.environ, "CI": "1"})  # fmt: skip
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -48,6 +53,7 @@ def main() -> None:
     parser.add_argument("checkouts", type=Path, nargs="+")
     parser.add_argument("--rounds", type=int, default=4)
     parser.add_argument("--scenario", default="scenes/default.yaml", help="relative to each checkout")
+    parser.add_argument("--set", dest="settings", action="append", default=[], help="KEY=VALUE for every run")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="bench_interleaved-"))
     try:
@@ -63,7 +69,9 @@ def report(args, work: Path) -> None:
     for r in range(args.rounds):
         order = list(enumerate(args.checkouts))
         for k, checkout in order if r % 2 == 0 else order[::-1]:  # neither always runs first
-            times[checkout].append(run_once(checkout.resolve(), args.scenario, work / f"{k}-{r}"))
+            times[checkout].append(
+                run_once(checkout.resolve(), args.scenario, work / f"{k}-{r}", args.settings)
+            )
 
     def results(k: int) -> dict:
         return json.loads((work / f"{k}-{args.rounds - 1}" / "results.json").read_text())
