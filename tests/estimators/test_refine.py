@@ -161,3 +161,19 @@ def test_the_tuned_model_tree_finds_the_neighbours_of_scipys_default_tree(tee):
     finally:
         refine._TREES.pop(id(model))
     assert np.array_equal(T_tuned[0], T_default[0]) and T_tuned[1:] == T_default[1:]
+
+
+def test_a_box_started_a_quarter_turn_off_is_turned_right_by_its_near_symmetries():
+    """The carton's quarter turn about its vertical axis is no symmetry (its sides differ by 4
+    mm), but ICP does not leave it: select_and_polish turns the winner by each near-symmetry,
+    refines each, polishes the distinct poses they reach and keeps the best, the truth."""
+    from scanbot.estimators.refine import select_and_polish
+
+    info, obs = posed_cloud("carton", T_TRUE, camera_base=T_TRUE[:3, 3] + [0.1, -0.2, 0.45])
+    model = make_estimator("ppf", "carton").model
+    quarter = make_T(rpy_to_R([0.0, 0.0, np.pi / 2]), np.zeros(3))
+    start = T_TRUE @ quarter @ make_T(np.eye(3), np.array([0.001, -0.001, 0.0]))
+    assert errors(start, T_TRUE, info).rot_err_deg > 85  # no declared symmetry maps it home
+    best = select_and_polish([start], obs.points_base, obs.normals_base, model, ICP)[0]
+    err = errors(best.T_base_obj, T_TRUE, info)
+    assert best.turned and err.rot_err_deg < 0.5 and err.trans_err_mm < 0.5, err
