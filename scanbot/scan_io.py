@@ -60,6 +60,17 @@ def frame_meta(frame: Frame, file_name: str, target_instance_id: int) -> dict:
         "T_base_cam_gt": None if frame.T_base_cam_gt is None else _matrix(frame.T_base_cam_gt),
         "T_base_obj_gt": [_matrix(T) for T in frame.T_base_obj_gt],
         "target_pixels": int((frame.mask == target_instance_id).sum()),
+        # BOP's visib_fract: the share of the target's silhouette that nothing hides
+        **(
+            {}
+            if frame.target_silhouette_px is None
+            else {
+                "target_silhouette_pixels": frame.target_silhouette_px,
+                "visib_fract": float(
+                    (frame.mask == target_instance_id).sum() / max(frame.target_silhouette_px, 1)
+                ),
+            }
+        ),  # fmt: skip
         "rgb": f"rgb/{file_name}",
         "depth": f"depth/{file_name}",
         "mask": f"mask/{file_name}",
@@ -72,7 +83,12 @@ def _joints(values) -> np.ndarray | None:
 
 
 def stored_frame(
-    meta: dict, rgb: np.ndarray, depth_units: np.ndarray, mask: np.ndarray, depth_scale_m: float
+    meta: dict,
+    rgb: np.ndarray,
+    depth_units: np.ndarray,
+    mask: np.ndarray,
+    depth_scale_m: float,
+    target_instance_id: int = 1,
 ) -> Frame:
     """A frame as a scan holds it: its scan.json entry and its images (depth in PNG units)."""
     stated = meta.get("T_base_cam_stated")
@@ -89,6 +105,8 @@ def stored_frame(
         is_keyframe=meta["keyframe"],
         T_base_cam_stated=None if stated is None else np.asarray(stated),
         joint_stream=None if "joint_stream" not in meta else np.asarray(meta["joint_stream"]).reshape(-1, 7),
+        target_instance_id=target_instance_id,
+        target_silhouette_px=meta.get("target_silhouette_pixels"),
     )
 
 
@@ -135,7 +153,14 @@ class ScanWriter:
         self._jobs.append(self._pool.submit(self._write, f"mask/{name}", frame.mask, PNG_MASK))
         self.frames.append(frame_meta(frame, name, self.header["target_instance_id"]))
         self._kept[frame.index] = (frame.rgb, depth_units, frame.mask)
-        return stored_frame(self.frames[-1], frame.rgb, depth_units, frame.mask, DEPTH_SCALE_M)
+        return stored_frame(
+            self.frames[-1],
+            frame.rgb,
+            depth_units,
+            frame.mask,
+            DEPTH_SCALE_M,
+            self.header["target_instance_id"],
+        )
 
     def commit(self) -> ScanRecord:
         """Finish the writes, check the scan saw its object, and move it into place."""
@@ -226,7 +251,7 @@ class ScanRecord(ScanMeta):
             if bgr is None or depth is None or mask is None:
                 raise ScanError(f"frame {index} of {self.path} has missing or unreadable images")
             rgb = bgr[..., ::-1].copy()
-        return stored_frame(f, rgb, depth, mask, self.meta["depth_scale_m"])
+        return stored_frame(f, rgb, depth, mask, self.meta["depth_scale_m"], self.meta["target_instance_id"])
 
 
 def load_scan(path: Path) -> ScanRecord:

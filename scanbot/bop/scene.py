@@ -74,7 +74,9 @@ class BopScan(ScanMeta):
                     f"{self.path / name} is missing, unreadable or not {depth.shape[1]}x{depth.shape[0]}"
                 )
             instances[visib > 0] = gt_id + 1
-        return stored_frame(f, bgr[..., ::-1].copy(), depth, instances, f["depth_scale_m"])
+        return stored_frame(
+            f, bgr[..., ::-1].copy(), depth, instances, f["depth_scale_m"], self.meta["target_instance_id"]
+        )
 
 
 def _read(path: Path) -> dict:

@@ -20,7 +20,15 @@ from scanbot.config.perception import ReconstructionSpec, SegmentationSpec
 from scanbot.config.scenario import Scenario
 from scanbot.config.schema import SpecError, SpecTable
 from scanbot.config.sensors import DepthNoiseSpec, EncoderSpec, NoiseSpec, RgbNoiseSpec
-from scanbot.config.world import CameraSpec, ObjectSpec, PoseSpec, RobotSpec, TableSpec, TrajectorySpec
+from scanbot.config.world import (
+    CameraSpec,
+    ClutterSpec,
+    ObjectSpec,
+    PoseSpec,
+    RobotSpec,
+    TableSpec,
+    TrajectorySpec,
+)
 
 __all__ = [
     "ESTIMATOR_SPECS",
@@ -38,6 +46,7 @@ __all__ = [
     "Line2DSpec",
     "MPAPESpec",
     "NoiseSpec",
+    "ClutterSpec",
     "ObjectSpec",
     "PCASpec",
     "PPFSpec",

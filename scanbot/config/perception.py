@@ -9,9 +9,12 @@ from scanbot.config.schema import SpecError, at_least, non_negative, one_of, par
 
 @dataclass(frozen=True)
 class SegmentationSpec:
-    """Object segmentation by colour: HSV thresholds (OpenCV ranges: H 0-179, S and V 0-255), or
-    null for the automatic default (Otsu on V, the bright component nearest the image centre)."""
+    """Object segmentation (``method``): by colour, with HSV thresholds (OpenCV ranges: H 0-179, S
+    and V 0-255) or null for the automatic default (Otsu on V, the bright component nearest the
+    image centre); or ``truth``, the scan's own instance mask of the target (the simulator's or a
+    BOP scene's), to tell segmentation errors from estimator errors."""
 
+    method: str = param("colour", one_of("colour", "truth"))
     hsv_low: tuple[int, int, int] | None = None
     hsv_high: tuple[int, int, int] | None = None
     min_pixels: int = param(50, at_least(1))

@@ -37,7 +37,9 @@ def scan_differences(scenario: Scenario, scan_config: dict) -> list[tuple[str, A
     """Where the scenario's scan sections differ from those a scan was made with (its
     scan.json ``config``): (dotted key, the scenario's value, the scan's)."""
     ours = scenario.to_dict()
-    return differences({k: ours[k] for k in SCAN_SECTIONS}, {k: scan_config.get(k) for k in SCAN_SECTIONS})
+    # a scan made before the clutter section existed had none
+    theirs = {"clutter": Scenario().to_dict()["clutter"], **scan_config}
+    return differences({k: ours[k] for k in SCAN_SECTIONS}, {k: theirs.get(k) for k in SCAN_SECTIONS})
 
 
 def with_scan_settings(scenario: Scenario, scan_meta: dict) -> Scenario:

@@ -24,13 +24,22 @@ from scanbot.config.schema import (
     to_plain,
 )
 from scanbot.config.sensors import EncoderSpec, NoiseSpec
-from scanbot.config.world import CameraSpec, LightingSpec, ObjectSpec, RobotSpec, TableSpec, TrajectorySpec
+from scanbot.config.world import (
+    CameraSpec,
+    ClutterSpec,
+    LightingSpec,
+    ObjectSpec,
+    RobotSpec,
+    TableSpec,
+    TrajectorySpec,
+)
 from scanbot.io import digest
 
 SCAN_SECTIONS = (
     "seed",
     "device_seed",
     "objects",
+    "clutter",
     "table",
     "lighting",
     "camera",
@@ -50,6 +59,7 @@ class Scenario:
     seed: int = param(0, at_least(0))  # what changes between trials: noise, jitter, vibration
     device_seed: int = param(0, at_least(0))  # the cell's fixed errors, the same in every trial
     objects: tuple[ObjectSpec, ...] = param((ObjectSpec(),), nonempty)  # the first is the target
+    clutter: ClutterSpec = ClutterSpec()  # distractors dropped around the target
     table: TableSpec = TableSpec()
     lighting: LightingSpec = LightingSpec()
     camera: CameraSpec = CameraSpec()
@@ -97,7 +107,8 @@ class Scenario:
     def scan_fingerprint(self) -> str:
         """Hash of what a scan depends on (not calibration, segmentation or estimation)."""
         d = self.to_dict()
-        return digest({k: d[k] for k in SCAN_SECTIONS})
+        # no clutter hashes as before the section existed: scans made then stay valid
+        return digest({k: d[k] for k in SCAN_SECTIONS if k != "clutter" or self.clutter.count})
 
     def calibration_fingerprint(self) -> str:
         """Hash of what a hand-eye calibration depends on (not the objects or the scan path)."""

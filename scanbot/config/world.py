@@ -39,6 +39,25 @@ class ObjectSpec:
 
 
 @dataclass(frozen=True)
+class ClutterSpec:
+    """Distractors around the target (scanbot/sim/clutter.py, docs/clutter.md): ``count``
+    catalogue models drawn from ``models`` (empty: every catalogue model but the target's),
+    dropped at seeded spots within ``spread_m`` of the target's centre with their bounding
+    circles ``clearance_m`` apart, and settled by MuJoCo's physics for ``settle_s``."""
+
+    count: int = param(0, at_least(0))
+    models: tuple[str, ...] = ()
+    spread_m: float = param(0.22, positive)  # of the distractors' centres from the target's
+    # between bounding circles in the table plane; negative: they may overlap (objects dropped
+    # onto others, leaning on the target, hiding it)
+    clearance_m: float = param(0.005, within(-0.2, 1))
+    drop_height_m: float = param(0.01, non_negative)  # each one's lowest point above the table
+    settle_s: float = param(3.0, within(0.5, 30))  # of physics; the last 0.5 s must move nothing
+    density_kg_m3: float = param(1000.0, positive)
+    rgb: tuple[float, float, float] = param((0.88, 0.88, 0.85), probability)
+
+
+@dataclass(frozen=True)
 class TableSpec:
     """The table the robot stands on; its top is the plane z = 0 of the base frame."""
 

@@ -16,6 +16,7 @@ from scanbot.experiments.statistics import summarize
 from scanbot.io import write_json, write_text
 from scanbot.models import check_models
 from scanbot.progress import status
+from scanbot.scenario_models import check_clutter, scenario_models
 from scanbot.stages.calibrate import ensure_handeye
 
 
@@ -44,7 +45,9 @@ def run_compare(
         raise ScanbotError(f"--workers must be at least 1, got {workers}")
     if executor not in ("local", "ray"):
         raise ScanbotError(f"--executor must be 'local' or 'ray', got '{executor}'")
-    check_models([o.model for s in scenarios for o in s.objects])  # before any work
+    for s in scenarios:  # before any work
+        check_clutter(s)
+    check_models([m for s in scenarios for m in scenario_models(s)])
     names = list(estimators or scenarios[0].estimation.estimators)
     parse_estimator_list(",".join(names))
     parsed = parse_sweep(sweep, scenarios[0]) if sweep else None

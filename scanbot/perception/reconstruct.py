@@ -86,7 +86,13 @@ def frame_view(
     segmentation is empty. The single-view estimators see exactly this cloud."""
     T_base_cam = believed_T_base_cam(frame, T_tool_cam, kin)
     return segment_and_backproject(
-        frame.rgb, frame.depth_m, T_base_cam, intr=intr, spec=spec, segmentation=segmentation
+        frame.rgb,
+        frame.depth_m,
+        T_base_cam,
+        intr=intr,
+        spec=spec,
+        segmentation=segmentation,
+        truth_mask=frame.truth_mask if segmentation.method == "truth" else None,
     )
 
 
@@ -98,9 +104,14 @@ def segment_and_backproject(
     intr: Intrinsics,
     spec: ReconstructionSpec,
     segmentation: SegmentationSpec,
+    truth_mask: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, o3d.geometry.PointCloud] | None:
-    """``frame_view`` for an image pair seen from T_base_cam."""
-    mask = segment_object(rgb, depth_m, segmentation)
+    """``frame_view`` for an image pair seen from T_base_cam; ``truth_mask``: the target's pixels
+    by the scan's instance mask, which ``segmentation.method: truth`` takes."""
+    if segmentation.method == "truth":
+        mask = truth_mask & (depth_m > 0)
+    else:
+        mask = segment_object(rgb, depth_m, segmentation)
     if spec.mask_erosion_px > 0:  # silhouette pixels mix object and background depth
         size = 2 * spec.mask_erosion_px + 1
         mask = cv2.erode(mask.astype(np.uint8), np.ones((size, size), np.uint8)).astype(bool)

@@ -49,6 +49,7 @@ class View:
         self.time_s = frame.time_s
         self.rgb = frame.rgb
         self.depth_m = frame.depth_m
+        self.truth_mask = frame.truth_mask if segmentation.method == "truth" else None
         self.intrinsics = intrinsics
         self.T_base_cam = believed_T_base_cam(frame, T_tool_cam)
         self._segmentation = segmentation
@@ -78,6 +79,7 @@ class View:
             intr=self.intrinsics,
             spec=self._reconstruction,
             segmentation=self._segmentation,
+            truth_mask=self.truth_mask,
         )
         if seen is None:
             return None, None, None

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 from mujoco.gl_context import GLContext
 
-from scanbot.sim.world import World
+from scanbot.sim.world import TARGET_GROUP, World
 
 
 class RGBDRenderer:
@@ -75,6 +75,27 @@ class RGBDRenderer:
             depth = (self._d / (self._zbuf[::-1].astype(np.float64) + self._c)).astype(np.float32)
         depth[(depth >= 0.999 * self._far_m) | ~np.isfinite(depth)] = 0.0
         return rgb, depth, self._decode_segmentation()
+
+    def target_silhouette_px(self, data: mujoco.MjData) -> int:
+        """The target's pixels with every other geom left out (BOP's visib_fract denominator):
+        one more segmentation pass, of geom group TARGET_GROUP only (build_world puts the
+        target there when other objects could hide it)."""
+        self._gl.make_current()
+        scene, option = self._scene, mujoco.MjvOption()
+        option.geomgroup[:] = 0
+        option.geomgroup[TARGET_GROUP] = 1
+        mujoco.mjv_updateScene(
+            self.world.model, data, option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL.value, scene
+        )
+        scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = True
+        scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = True
+        try:
+            mujoco.mjr_render(self._rect, scene, self._ctx)
+            mujoco.mjr_readPixels(self._seg, None, self._rect, self._ctx)
+        finally:
+            scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = False
+            scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = False
+        return int((self._decode_segmentation() == self.world.target.instance_id).sum())
 
     def _decode_segmentation(self) -> np.ndarray:
         """IDCOLOR encodes (scene geom index + 1) in the 24-bit colour; map it to instance ids."""

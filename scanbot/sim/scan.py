@@ -42,6 +42,15 @@ class Frame:
     # the controller's joint stream that arrived since the previous image, rows (arrival time s,
     # six readings rad) (scanbot.sim.robot.Encoders.stream); None where a scan has none
     joint_stream: np.ndarray | None = None
+    target_instance_id: int = 1  # the target's id in ``mask`` (the scenario's first object: 1)
+    # the target's pixels were nothing in front of it (BOP's visib_fract denominator); None
+    # where not rendered (no other object could hide it)
+    target_silhouette_px: int | None = None
+
+    @property
+    def truth_mask(self) -> np.ndarray:
+        """The target's visible pixels by the scan's instance mask (segmentation.method: truth)."""
+        return self.mask == self.target_instance_id
 
 
 def believed_T_base_cam(frame: Frame, T_tool_cam: np.ndarray, kin=None) -> np.ndarray:
@@ -122,6 +131,7 @@ class Scanner:
             horizon_s=float(self.times_s[-1]) + 1.0,
         )
         renderer = RGBDRenderer(self.world)
+        occluders = len(self.world.objects) > 1  # only other objects make visib_fract differ from 1
         keyframes = set(self.keyframes)
         T_base_obj = [o.T_base_obj.copy() for o in self.world.objects]
         pending: deque[Future] = deque()
@@ -133,6 +143,7 @@ class Scanner:
                     vibration.apply(robot.model, robot.time_s)
                     robot.forward()
                     rgb, depth, mask = renderer.render(robot.data)
+                    silhouette = renderer.target_silhouette_px(robot.data) if occluders else None
                     frame = Frame(
                         index=i,
                         time_s=robot.time_s,
@@ -145,6 +156,7 @@ class Scanner:
                         T_base_obj_gt=T_base_obj,
                         is_keyframe=i in keyframes,
                         joint_stream=streamed.stream(robot, last_image_s, robot.time_s),
+                        target_silhouette_px=silhouette,
                     )
                     last_image_s = robot.time_s
                     pending.append(pool.submit(add_noise, frame))

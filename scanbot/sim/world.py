@@ -15,11 +15,13 @@ from scanbot.geometry.camera import Intrinsics, convert_camera_axes
 from scanbot.geometry.se3 import make_T, quat_wxyz_from_R, rpy_to_R, transform_points
 from scanbot.models import ModelInfo, get_model, load_mesh
 from scanbot.robot_description import JOINT_NAMES, TOOL_LINK, urdf_text_for_simulation
+from scanbot.sim.clutter import settle
 
 CAMERA_NAME = "rgbd"
 ROBOT_RGBA = (0.62, 0.66, 0.72, 1.0)
 ARMATURE_KGM2 = (0.4, 0.4, 0.25, 0.08, 0.08, 0.08)  # reflected rotor inertia of the UR gearboxes
 TABLE_THICKNESS_M = 0.04
+TARGET_GROUP = 1  # the target's geom group where other objects could hide it (visible by default)
 
 
 def pose_spec_to_T(spec: PoseSpec) -> np.ndarray:
@@ -127,6 +129,9 @@ def build_world(scenario: Scenario, *, with_objects: bool = True, with_board: bo
     for obj in objects:
         body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, obj.body_name)
         geom_instance[model.geom_bodyid == body_id] = obj.instance_id
+    if len(objects) > 1:  # the target alone in geom group TARGET_GROUP: its silhouette unoccluded
+        model.geom_group[:] = 0
+        model.geom_group[geom_instance == objects[0].instance_id] = TARGET_GROUP
     joint_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in JOINT_NAMES]
     return World(
         model=model,
@@ -175,27 +180,37 @@ def _add_table_and_lights(spec: mujoco.MjSpec, scenario: Scenario) -> None:
 
 
 def _add_objects(spec: mujoco.MjSpec, scenario: Scenario) -> list[PlacedObject]:
+    """The scenario's objects at their resting poses, then the clutter's distractors where they
+    settled (scanbot.sim.clutter), all fixed: nothing moves during the scan."""
     placed = []
-    for i, obj in enumerate(scenario.objects):
+    for obj in scenario.objects:
         info = get_model(obj.model)
-        mesh = load_mesh(info)
         T_base_obj = resting_pose(info, obj.position_xy_m, obj.rpy_deg)
-        mesh_name = f"mesh_{i}_{info.name}"
-        mj_mesh = spec.add_mesh(name=mesh_name)
-        # Vertices already in the body frame, so MuJoCo's re-centring does not move the surface.
-        mj_mesh.uservert = transform_points(T_base_obj, mesh.vertices).flatten().tolist()
-        mj_mesh.userface = np.asarray(mesh.faces, dtype=np.int32).flatten().tolist()
-        body_name = f"object_{i}"
-        body = spec.worldbody.add_body(name=body_name)
-        body.add_geom(
-            name=f"object_{i}_geom",
-            type=mujoco.mjtGeom.mjGEOM_MESH,
-            meshname=mesh_name,
-            material="object_surface",
-            rgba=[*obj.rgb, 1.0],
-        )
-        placed.append(PlacedObject(info=info, instance_id=i + 1, body_name=body_name, T_base_obj=T_base_obj))
+        placed.append(_add_object(spec, len(placed), info, T_base_obj, obj.rgb))
+    for d in settle(scenario, placed[0].T_base_obj):
+        placed.append(_add_object(spec, len(placed), d.info, d.T_base_obj, scenario.clutter.rgb))
     return placed
+
+
+def _add_object(
+    spec: mujoco.MjSpec, i: int, info: ModelInfo, T_base_obj: np.ndarray, rgb: tuple[float, float, float]
+) -> PlacedObject:
+    mesh = load_mesh(info)
+    mesh_name = f"mesh_{i}_{info.name}"
+    mj_mesh = spec.add_mesh(name=mesh_name)
+    # Vertices already in the body frame, so MuJoCo's re-centring does not move the surface.
+    mj_mesh.uservert = transform_points(T_base_obj, mesh.vertices).flatten().tolist()
+    mj_mesh.userface = np.asarray(mesh.faces, dtype=np.int32).flatten().tolist()
+    body_name = f"object_{i}"
+    body = spec.worldbody.add_body(name=body_name)
+    body.add_geom(
+        name=f"object_{i}_geom",
+        type=mujoco.mjtGeom.mjGEOM_MESH,
+        meshname=mesh_name,
+        material="object_surface",
+        rgba=[*rgb, 1.0],
+    )
+    return PlacedObject(info=info, instance_id=i + 1, body_name=body_name, T_base_obj=T_base_obj)
 
 
 BOARD_PX_PER_M = 4000  # texture resolution: 160 px per 40 mm square

@@ -12,11 +12,14 @@ from scanbot.errors import ScanbotError
 from scanbot.models import check_models
 from scanbot.rosbag.read import RECORDED, import_rosbag, is_rosbag
 from scanbot.scan_io import load_scan
+from scanbot.scenario_models import check_clutter, scenario_models
 
 
 def check_scenario_models(scenario: Scenario) -> None:
-    """The catalogue check every command runs before any work (scanbot.models.check_models)."""
-    check_models([o.model for o in scenario.objects])
+    """The catalogue check every command runs before any work (scanbot.models.check_models), of
+    the objects and the clutter's models."""
+    check_clutter(scenario)
+    check_models(scenario_models(scenario))
 
 
 def given_scan(scenario: Scenario, out_dir: Path, scan_dir: Path | None, obj_id: int | None):
@@ -31,7 +34,13 @@ def given_scan(scenario: Scenario, out_dir: Path, scan_dir: Path | None, obj_id:
                 "--obj-id chooses the target of a BOP scene; a bag's target is the scenario's first object"
             )
         scan_dir, notes = import_rosbag(scan_dir, scenario, Path(out_dir) / "scan")
-    return open_scan(scan_dir, scenario, obj_id=obj_id), scan_dir, notes
+    scan = open_scan(scan_dir, scenario, obj_id=obj_id)
+    if scenario.segmentation.method == "truth" and not scan.has_truth:
+        raise ScanbotError(
+            f"segmentation.method: truth takes the target's pixels from the scan's ground truth, and {scan_dir} "
+            "has none (a recording): use segmentation.method: colour"
+        )
+    return scan, scan_dir, notes
 
 
 def open_scan(scan_dir: Path, scenario: Scenario, *, obj_id: int | None = None):

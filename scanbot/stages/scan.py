@@ -17,7 +17,7 @@ from scanbot.robot_description import JOINT_NAMES
 from scanbot.scan_io import DEPTH_SCALE_M, SCAN_FORMAT, MemoryScan, ScanRecord, ScanWriter
 from scanbot.sim.scan import Frame, Scanner
 from scanbot.viz.rerun_log import RerunLog
-from scanbot.viz.stage_log import log_scene
+from scanbot.viz.stage_log import log_scene, scene_colours
 
 
 def scan_header(scenario: Scenario, scanner: Scanner) -> dict:
@@ -81,7 +81,7 @@ def record_scan(
                 T_tool_cam=world.T_tool_cam if shown_T_tool_cam is None else shown_T_tool_cam,
                 objects=header["objects"],
                 table_spec=scenario.table,
-                colors=[o.rgb for o in scenario.objects],
+                colors=scene_colours(scenario, len(header["objects"])),
             )
         bar = tqdm(
             scanner.frames(), total=len(scanner.times_s), desc="scan", unit="frame", disable=not progress

@@ -36,6 +36,13 @@ def log_scene(
         rlog.log_object(o["instance_id"], info.name, load_mesh(info), np.asarray(o["T_base_obj_gt"]), rgb)
 
 
+def scene_colours(scenario, count: int) -> list[tuple[float, float, float]]:
+    """The colour of each of a scan's ``count`` objects: the scenario's objects', then the
+    clutter's for its distractors."""
+    own = [o.rgb for o in scenario.objects]
+    return [own[k] if k < len(own) else scenario.clutter.rgb for k in range(count)]
+
+
 def log_recorded_scan(rlog: RerunLog, scan, scenario, T_tool_cam: np.ndarray) -> None:
     """A scan made earlier (on disk: scanbot's or a BOP scene): its scene and every frame, as if
     it were captured now."""
@@ -47,10 +54,7 @@ def log_recorded_scan(rlog: RerunLog, scan, scenario, T_tool_cam: np.ndarray) ->
         T_tool_cam=T_tool_cam if own else None,
         objects=objects,
         table_spec=scenario.table,
-        colors=[
-            scenario.objects[k].rgb if own and k < len(scenario.objects) else (0.88, 0.88, 0.85)
-            for k in range(len(objects))
-        ],
+        colors=scene_colours(scenario, len(objects)) if own else [(0.88, 0.88, 0.85)] * len(objects),
         models_dir=scan.models_dir,
     )
     for i in range(len(scan.frames)):

@@ -19,7 +19,7 @@ LAYERS = (
     ("scanbot", "scanbot.errors", "scanbot.io", "scanbot.progress", "scanbot.timing"),
     ("scanbot.config",),
     ("scanbot.geometry",),
-    ("scanbot.models", "scanbot.robot_description"),
+    ("scanbot.models", "scanbot.robot_description", "scanbot.scenario_models"),
     ("scanbot.kinematics", "scanbot.sim", "scanbot.scan_io", "scanbot.calibration"),
     ("scanbot.perception",),
     ("scanbot.estimators", "scanbot.fusion"),

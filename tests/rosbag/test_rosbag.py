@@ -279,3 +279,13 @@ def test_compressed_depth_and_millimetre_depth_decode_to_metres():
                                                data=np.frombuffer(struct.pack("<iff", 0, quant_a, quant_b) + png, np.uint8))  # fmt: skip
     got = depth_m(msg, "/d")
     assert got[0, 0] == 0 and np.allclose(got[metres > 0], metres[metres > 0], rtol=2e-3)
+
+
+def test_truth_segmentation_of_a_bag_without_truth_is_refused_naming_the_way_out(run, realsense, capsys):
+    tmp, scenario = run
+    out = tmp / "truth-of-a-recording"
+    args = ["run", str(scenario), "--scan", str(realsense[0]), "--set", "segmentation.method=truth"]
+    assert main([*args, "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "segmentation.method: truth" in err and "has none (a recording)" in err and "colour" in err
+    assert not (out / "results.json").exists()

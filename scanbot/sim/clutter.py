@@ -1,0 +1,182 @@
+"""Distractors around the target: catalogue models dropped at seeded spots on the table and
+settled by MuJoCo's physics (the scenario's ``clutter`` section, docs/clutter.md).
+
+The target (the scenario's first object) stays where the scenario puts it: its pose is the
+experiment's, and a user comparing estimators wants it fixed while the clutter varies. Each
+distractor gets a seeded drop: a spot within ``spread_m`` of the target's centre whose bounding
+circle keeps ``clearance_m`` from the target's and every earlier one's, an orientation drawn
+uniformly from SO(3), its lowest point ``drop_height_m`` above the table. A world of the table,
+the target (fixed) and the distractors (free bodies, colliding through their convex hulls, as
+MuJoCo collides meshes) then runs ``settle_s`` of physics; the distractors end resting on the
+table, on each other or leaning on the target, never inside anything (``max_penetration_m``
+is checked). The scan world places them there as fixed bodies: nothing moves during the scan.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from scanbot.config import Scenario
+from scanbot.errors import ScanbotError
+from scanbot.geometry.se3 import make_T, quat_wxyz_from_R
+from scanbot.models import ModelInfo, get_model, load_mesh
+from scanbot.scenario_models import distractor_models
+
+CLUTTER_STREAM = 0xC1A7  # the placement's random stream: apart from the scan's and the device's
+PLACEMENT_TRIES = 200  # per distractor, before the spread is declared too small
+SETTLE_TIMESTEP_S = 0.002
+MAX_PENETRATION_M = 0.001
+SETTLED_OVER_S, SETTLED_M, SETTLED_DEG = 0.5, 0.001, 1.0
+ROLLING_FRICTION = (1.0, 0.02, 0.01)  # sliding, torsional (m), rolling (m): parts come to rest
+
+
+@dataclass(frozen=True)
+class Distractor:
+    info: ModelInfo
+    T_base_obj: np.ndarray  # where it came to rest
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    """Uniform on SO(3): a normalised Gaussian quaternion."""
+    q = rng.normal(size=4)
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _footprint_radius(vertices: np.ndarray) -> float:
+    """Radius of a vertex set's bounding circle in the table plane, about its xy centre."""
+    xy = vertices[:, :2] - (vertices[:, :2].min(axis=0) + vertices[:, :2].max(axis=0)) / 2
+    return float(np.sqrt((xy**2).sum(axis=1)).max())
+
+
+def drop_poses(scenario: Scenario, T_base_target: np.ndarray) -> list[tuple[ModelInfo, np.ndarray]]:
+    """The distractors' seeded drop poses T_base_obj, before physics."""
+    c = scenario.clutter
+    rng = np.random.default_rng([scenario.seed, CLUTTER_STREAM])
+    names = distractor_models(scenario)
+    target_info = get_model(scenario.target.model)
+    target_vertices = load_mesh(target_info).vertices @ T_base_target[:3, :3].T + T_base_target[:3, 3]
+    lo, hi = target_vertices.min(axis=0), target_vertices.max(axis=0)
+    centre = (lo[:2] + hi[:2]) / 2
+    circles = [(centre, _footprint_radius(target_vertices), hi[2])]  # (xy centre, radius, top z)
+    half = np.asarray(scenario.table.size_xy_m) / 2
+    table_lo = np.asarray(scenario.table.center_xy_m) - half
+    table_hi = np.asarray(scenario.table.center_xy_m) + half
+    drops = []
+    for k in range(c.count):
+        info = get_model(names[int(rng.integers(len(names)))])
+        R = random_rotation(rng)
+        vertices = load_mesh(info).vertices @ R.T
+        radius = _footprint_radius(vertices)
+        for _ in range(PLACEMENT_TRIES):
+            r = c.spread_m * np.sqrt(rng.uniform())
+            angle = rng.uniform(0, 2 * np.pi)
+            spot = centre + r * np.array([np.cos(angle), np.sin(angle)])
+            free = all(np.linalg.norm(spot - o) >= radius + ro + c.clearance_m for o, ro, _ in circles)
+            inside = np.all(spot - radius >= table_lo) and np.all(spot + radius <= table_hi)
+            if free and inside:
+                break
+        else:
+            raise ScanbotError(
+                f"clutter: distractor {k + 1} of {c.count} ({info.name}, {2 * radius * 1000:.0f} mm across) "
+                f"finds no spot within clutter.spread_m = {c.spread_m} m of the target, "
+                f"clutter.clearance_m = {c.clearance_m} m clear of the others: lower clutter.count "
+                "or raise clutter.spread_m"
+            )
+        # a negative clearance lets bounding circles overlap: then it drops from above the
+        # tops it overlaps, onto them, never starting inside one
+        below = [top for o, ro, top in circles if np.linalg.norm(spot - o) < radius + ro]
+        bottom = max([0.0, *below]) + c.drop_height_m
+        xy_mid = (vertices[:, :2].min(axis=0) + vertices[:, :2].max(axis=0)) / 2
+        z = bottom - vertices[:, 2].min()
+        circles.append((spot, radius, bottom + float(np.ptp(vertices[:, 2]))))
+        drops.append((info, make_T(R, np.array([spot[0] - xy_mid[0], spot[1] - xy_mid[1], z]))))
+    return drops
+
+
+def _add_mesh(spec: mujoco.MjSpec, name: str, vertices: np.ndarray, faces: np.ndarray) -> None:
+    mesh = spec.add_mesh(name=name)
+    mesh.uservert = np.asarray(vertices, float).flatten().tolist()
+    mesh.userface = np.asarray(faces, dtype=np.int32).flatten().tolist()
+    mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_CONVEX  # an open CAD mesh has no volume
+
+
+def settle(scenario: Scenario, T_base_target: np.ndarray) -> list[Distractor]:
+    """The distractors dropped (``drop_poses``) and settled by physics around the fixed target."""
+    c = scenario.clutter
+    if c.count == 0:
+        return []
+    drops = drop_poses(scenario, T_base_target)
+    spec = mujoco.MjSpec()
+    spec.option.timestep = SETTLE_TIMESTEP_S
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    t = scenario.table
+    spec.worldbody.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[t.size_xy_m[0] / 2, t.size_xy_m[1] / 2, 0.02],
+        pos=[t.center_xy_m[0], t.center_xy_m[1], -0.02],
+    )
+    target = load_mesh(get_model(scenario.target.model))
+    _add_mesh(spec, "target", target.vertices @ T_base_target[:3, :3].T + T_base_target[:3, 3], target.faces)
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname="target")
+    for k, (info, T) in enumerate(drops):
+        mesh = load_mesh(info)
+        _add_mesh(spec, f"d{k}", mesh.vertices, mesh.faces)
+        body = spec.worldbody.add_body(name=f"d{k}", pos=T[:3, 3], quat=quat_wxyz_from_R(T[:3, :3]))
+        body.add_freejoint()
+        # rolling and torsional friction too (condim 6): a can on its side stops rolling
+        body.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_MESH,
+            meshname=f"d{k}",
+            density=c.density_kg_m3,
+            condim=6,
+            friction=ROLLING_FRICTION,
+        )
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    check = round(SETTLED_OVER_S / SETTLE_TIMESTEP_S)
+    for _ in range(round(c.settle_s / SETTLE_TIMESTEP_S) - check):
+        mujoco.mj_step(model, data)
+    # at rest: no distractor moved by more than SETTLED_M or SETTLED_DEG over SETTLED_OVER_S
+    # (contacts between hulls chatter at a few hundredths of a rad/s, in place); a pile still
+    # creeping gets up to twice settle_s more
+    for _ in range(1 + round(2 * c.settle_s / SETTLED_OVER_S)):
+        before = data.xpos.copy(), data.xmat.copy()
+        for _ in range(check):
+            mujoco.mj_step(model, data)
+        moved_m = float(np.linalg.norm(data.xpos - before[0], axis=1).max())
+        cos = np.einsum("bi,bi->b", data.xmat, before[1]) / 2 - 0.5  # (trace(Ra^T Rb) - 1) / 2
+        turned_deg = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max())
+        if moved_m <= SETTLED_M and turned_deg <= SETTLED_DEG:
+            break
+    else:
+        raise ScanbotError(
+            f"clutter: the distractors still move after {3 * c.settle_s:g} s of physics "
+            f"({moved_m * 1000:.1f} mm, {turned_deg:.1f} deg in the last {SETTLED_OVER_S} s): raise "
+            "clutter.settle_s, or let them lean on less (a larger clutter.clearance_m)"
+        )
+    deepest = min((data.contact[i].dist for i in range(data.ncon)), default=0.0)
+    if deepest < -MAX_PENETRATION_M:
+        raise ScanbotError(
+            f"clutter: after settling, two objects overlap by {-deepest * 1000:.1f} mm: raise "
+            "clutter.clearance_m or clutter.settle_s"
+        )
+    out = []
+    for k, (info, _) in enumerate(drops):
+        body = model.body(f"d{k}").id
+        R = data.xmat[body].reshape(3, 3).copy()
+        out.append(Distractor(info, make_T(R, data.xpos[body].copy())))
+        if out[-1].T_base_obj[2, 3] < -0.05:
+            raise ScanbotError(
+                f"clutter: distractor {k + 1} ({info.name}) fell off the table: lower clutter.spread_m"
+            )
+    return out

@@ -1,0 +1,88 @@
+"""The figure of docs/clutter.md: a cluttered frame, its instance mask and what each segmentation
+takes as the target.
+
+    python scripts/docs/clutter_figure.py [--out docs/clutter/frame.png] [--frame 0]
+
+Scans the default scene with four distractors piled against the tee (seed 0: clutter.count=4,
+spread_m=0.12, clearance_m=-0.04) into a temporary folder and draws frame ``--frame``: the colour
+image, the simulator's instance mask (the target red) with its visib_fract, and the target mask of
+``segmentation.method: colour`` and ``truth``, each with its IoU against the target's visible
+pixels.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from scanbot.cli import main as scanbot
+from scanbot.config import SegmentationSpec, load_scenario
+from scanbot.perception.segment import mask_iou
+from scanbot.perception.views import ViewSource
+from scanbot.scan_io import load_scan
+
+ROOT = Path(__file__).resolve().parents[2]
+PILE = ["clutter.count=4", "clutter.spread_m=0.12", "clutter.clearance_m=-0.04", "seed=0"]
+PALETTE = np.array([[0, 0, 0], [230, 60, 60], [70, 190, 90], [70, 110, 230], [230, 190, 50], [190, 80, 200],
+                    [80, 200, 200], [240, 240, 240]], np.uint8)  # fmt: skip
+
+
+def panel(image: np.ndarray, title: str) -> Image.Image:
+    im = Image.fromarray(image).resize((480, 360))
+    ImageDraw.Draw(im).rectangle((0, 0, 480, 22), fill=(0, 0, 0))
+    ImageDraw.Draw(im).text((6, 5), title, fill=(255, 255, 255))
+    return im
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "clutter" / "frame.png")
+    parser.add_argument("--frame", type=int, default=0)
+    args = parser.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="clutter_figure-"))
+    try:
+        draw(args, tmp)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def draw(args, tmp: Path) -> None:
+    sets = [a for s in PILE for a in ("--set", s)]
+    if scanbot(["scan", str(ROOT / "scenes" / "default.yaml"), *sets, "--out", str(tmp / "scan"), "--quiet"]):
+        raise SystemExit("the scan failed")
+    scan = load_scan(tmp / "scan")
+    frame = scan.load_frame(args.frame)
+    entry = scan.frames[args.frame]
+    scenario = load_scenario(ROOT / "scenes" / "default.yaml", settings=PILE)
+    truth = frame.truth_mask & (frame.depth_m > 0)
+    masks = {}
+    for method in ("colour", "truth"):  # the masks the estimators' views take (eroded by 1 px)
+        views = ViewSource.of_scan(scan, T_tool_cam=np.eye(4), segmentation=SegmentationSpec(method=method),
+                                   reconstruction=scenario.reconstruction)  # fmt: skip
+        view_mask = views.view(args.frame).mask
+        masks[method] = np.zeros_like(truth) if view_mask is None else view_mask
+    shown = []
+    for method, tint in (("colour", (255, 160, 0)), ("truth", (230, 60, 60))):
+        im = frame.rgb.copy()
+        im[masks[method]] = (0.45 * im[masks[method]] + 0.55 * np.array(tint)).astype(np.uint8)
+        shown.append(panel(im, f"segmentation.method: {method}, IoU {mask_iou(masks[method], truth):.2f}"))
+    panels = [
+        panel(frame.rgb, f"frame {args.frame}: the tee among 4 distractors"),
+        panel(PALETTE[np.minimum(frame.mask, 7)], f"instance mask (target red), visib_fract {entry['visib_fract']:.2f}"),
+        *shown,
+    ]  # fmt: skip
+    sheet = Image.new("RGB", (960, 720))
+    for k, p in enumerate(panels):
+        sheet.paste(p, ((k % 2) * 480, (k // 2) * 360))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    sheet.quantize(256).save(args.out)
+    print(f"-> {args.out}")
+
+
+if __name__ == "__main__":
+    main()
