@@ -13,7 +13,6 @@ pixels.
 from __future__ import annotations
 
 import argparse
-import shutil
 import tempfile
 from pathlib import Path
 
@@ -44,11 +43,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "clutter" / "frame.png")
     parser.add_argument("--frame", type=int, default=0)
     args = parser.parse_args()
-    tmp = Path(tempfile.mkdtemp(prefix="clutter_figure-"))
-    try:
-        draw(args, tmp)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    with tempfile.TemporaryDirectory(prefix="clutter_figure-") as tmp:  # the scan is drawn from, then dropped
+        draw(args, Path(tmp))
 
 
 def draw(args, tmp: Path) -> None:
