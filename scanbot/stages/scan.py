@@ -82,6 +82,7 @@ def record_scan(
                 objects=header["objects"],
                 table_spec=scenario.table,
                 colors=scene_colours(scenario, len(header["objects"])),
+                target_id=header["target_instance_id"],
             )
         bar = tqdm(
             scanner.frames(), total=len(scanner.times_s), desc="scan", unit="frame", disable=not progress

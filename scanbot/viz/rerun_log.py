@@ -121,11 +121,16 @@ class RerunLog:
         self._revolute = [joints[name] for name in JOINT_NAMES]
 
     def log_camera_model(
-        self, intr: Intrinsics, T_tool_cam: np.ndarray | None, object_names: dict[int, str]
+        self,
+        intr: Intrinsics,
+        T_tool_cam: np.ndarray | None,
+        object_names: dict[int, str],
+        target_id: int = 1,
     ) -> None:
         """The believed camera (on tool0 at T_tool_cam; None: placed per frame at the pose the
         scan states) and the true one, as pinhole frustums, and the annotation contexts of the
-        masks: object names, a transparent background."""
+        masks: object names, the target blue and every other object grey, a transparent
+        background."""
         if T_tool_cam is not None:
             self.log("world/camera", transform(T_tool_cam, "tool0", "camera"), static=True)
         for name, color in (("camera", BELIEVED_COLOR), ("camera_gt", TRUE_COLOR)):
@@ -143,7 +148,10 @@ class RerunLog:
                 static=True,
             )
         background = rr.AnnotationInfo(id=0, label="background", color=(0, 0, 0, 0))
-        objects = [rr.AnnotationInfo(id=i, label=n, color=(40, 130, 255)) for i, n in object_names.items()]
+        objects = [
+            rr.AnnotationInfo(id=i, label=n, color=(40, 130, 255) if i == target_id else (120, 120, 130))
+            for i, n in object_names.items()
+        ]
         self.log(
             f"{IMAGE}/mask",
             rr.CoordinateFrame("camera_image"),

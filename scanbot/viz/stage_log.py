@@ -19,16 +19,18 @@ def log_scene(
     table_spec,
     colors,
     models_dir=None,
+    target_id: int = 1,
 ) -> None:
     """The robot, the camera model (hung at the hand-eye transform ``T_tool_cam`` the recording
     shows as believed), the table and the objects at their true poses. ``objects``: scan.json's
-    entries (model, instance_id, T_base_obj_gt); ``colors``: an RGB per object. Without
+    entries (model, instance_id, T_base_obj_gt); ``colors``: an RGB per object; ``target_id``: the
+    target's instance id (blue in the masks, the other objects grey). Without
     ``T_tool_cam`` (a BOP scene: no robot, no table) the camera is placed per frame at the pose
     the scene states."""
     if T_tool_cam is not None:
         rlog.log_robot()
         rlog.log_table(table_spec.center_xy_m, table_spec.size_xy_m, TABLE_THICKNESS_M)
-    rlog.log_camera_model(intrinsics, T_tool_cam, {o["instance_id"]: o["model"] for o in objects})
+    rlog.log_camera_model(intrinsics, T_tool_cam, {o["instance_id"]: o["model"] for o in objects}, target_id)
     for o, rgb in zip(objects, colors, strict=True):
         if o["T_base_obj_gt"] is None:  # a recording without ground truth: where it is is the question
             continue
@@ -56,6 +58,7 @@ def log_recorded_scan(rlog: RerunLog, scan, scenario, T_tool_cam: np.ndarray) ->
         table_spec=scenario.table,
         colors=scene_colours(scenario, len(objects)) if own else [(0.88, 0.88, 0.85)] * len(objects),
         models_dir=scan.models_dir,
+        target_id=scan.meta["target_instance_id"],
     )
     for i in range(len(scan.frames)):
         frame = scan.load_frame(i)
