@@ -4,12 +4,15 @@ settled by MuJoCo's physics (the scenario's ``clutter`` section, docs/clutter.md
 The target (the scenario's first object) stays where the scenario puts it: its pose is the
 experiment's, and a user comparing estimators wants it fixed while the clutter varies. Each
 distractor gets a seeded drop: a spot within ``spread_m`` of the target's centre whose bounding
-circle keeps ``clearance_m`` from the target's and every earlier one's, an orientation drawn
-uniformly from SO(3), its lowest point ``drop_height_m`` above the table. A world of the table,
-the target (fixed) and the distractors (free bodies, colliding through their convex hulls, as
-MuJoCo collides meshes) then runs ``settle_s`` of physics; the distractors end resting on the
-table, on each other or leaning on the target, never inside anything (``max_penetration_m``
-is checked). The scan world places them there as fixed bodies: nothing moves during the scan.
+circle keeps ``clearance_m`` from the target's and every earlier one's (a negative clearance lets
+them overlap), an orientation drawn uniformly from SO(3), and its lowest point ``drop_height_m``
+above the table, or above the tops of the circles it overlaps, so that nothing starts inside
+another. A world of the table, the target (fixed) and the distractors (free bodies, colliding
+through their convex hulls as MuJoCo collides meshes, with rolling friction) then runs
+``settle_s`` of physics, and more while the pile still creeps. The distractors end resting on
+the table, on each other or leaning on the target; hulls overlapping by more than
+MAX_PENETRATION_M are refused. The scan world places them there as fixed bodies: nothing moves
+during the scan.
 """
 
 from __future__ import annotations
@@ -21,35 +24,30 @@ import numpy as np
 
 from scanbot.config import Scenario
 from scanbot.errors import ScanbotError
-from scanbot.geometry.se3 import make_T, quat_wxyz_from_R
+from scanbot.geometry.se3 import R_from_quat_wxyz, make_T, quat_wxyz_from_R
 from scanbot.models import ModelInfo, get_model, load_mesh
 from scanbot.scenario_models import distractor_models
 
 CLUTTER_STREAM = 0xC1A7  # the placement's random stream: apart from the scan's and the device's
 PLACEMENT_TRIES = 200  # per distractor, before the spread is declared too small
 SETTLE_TIMESTEP_S = 0.002
-MAX_PENETRATION_M = 0.001
+MAX_PENETRATION_M = 0.001  # deeper contacts after settling are refused, not scanned
 SETTLED_OVER_S, SETTLED_M, SETTLED_DEG = 0.5, 0.001, 1.0
 ROLLING_FRICTION = (1.0, 0.02, 0.01)  # sliding, torsional (m), rolling (m): parts come to rest
 
 
 @dataclass(frozen=True)
 class Distractor:
+    """A distractor where it came to rest."""
+
     info: ModelInfo
-    T_base_obj: np.ndarray  # where it came to rest
+    T_base_obj: np.ndarray
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
     """Uniform on SO(3): a normalised Gaussian quaternion."""
     q = rng.normal(size=4)
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    return R_from_quat_wxyz(q / np.linalg.norm(q))
 
 
 def _footprint_radius(vertices: np.ndarray) -> float:
