@@ -18,6 +18,7 @@ from scanbot.models import check_models
 from scanbot.progress import status
 from scanbot.scenario_models import check_clutter, scenario_models
 from scanbot.stages.calibrate import ensure_handeye
+from scanbot.stages.given import check_clutter_drops
 
 
 def run_compare(
@@ -45,13 +46,17 @@ def run_compare(
         raise ScanbotError(f"--workers must be at least 1, got {workers}")
     if executor not in ("local", "ray"):
         raise ScanbotError(f"--executor must be 'local' or 'ray', got '{executor}'")
-    for s in scenarios:  # before any work
-        check_clutter(s)
-    check_models([m for s in scenarios for m in scenario_models(s)])
     names = list(estimators or scenarios[0].estimation.estimators)
     parse_estimator_list(",".join(names))
     parsed = parse_sweep(sweep, scenarios[0]) if sweep else None
     tasks, config = plan_tasks(scenarios, trials, parsed, names, fusion)
+    trial_scenarios = [scenario_from_dict(task["scenario"]) for task in tasks]
+    variants = {task["label"]: s for task, s in zip(tasks, trial_scenarios, strict=True)}
+    for s in variants.values():  # before any work: every variant's models and clutter settings
+        check_clutter(s)
+    check_models([m for s in variants.values() for m in scenario_models(s)])
+    for s in trial_scenarios:  # and the clutter's drops of every trial
+        check_clutter_drops(s)
     if bool(bop_results) != (bop_dataset is not None):
         raise ScanbotError(
             "--bop-results and --bop-dataset go together: the CSVs, and the `scanbot export-bop` of this "

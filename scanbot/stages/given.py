@@ -9,17 +9,28 @@ from scanbot.bop.scene import is_bop_scene, load_bop_scene
 from scanbot.config import Scenario
 from scanbot.config.scan_match import scenario_for_scan
 from scanbot.errors import ScanbotError
-from scanbot.models import check_models
+from scanbot.models import check_models, get_model
 from scanbot.rosbag.read import RECORDED, import_rosbag, is_rosbag
 from scanbot.scan_io import load_scan
 from scanbot.scenario_models import check_clutter, scenario_models
+from scanbot.sim.clutter import drop_poses
+from scanbot.sim.world import resting_pose
 
 
 def check_scenario_models(scenario: Scenario) -> None:
     """The catalogue check every command runs before any work (scanbot.models.check_models), of
-    the objects and the clutter's models."""
+    the objects and the clutter's models, and that the clutter's distractors find their spots."""
     check_clutter(scenario)
     check_models(scenario_models(scenario))
+    check_clutter_drops(scenario)
+
+
+def check_clutter_drops(scenario: Scenario) -> None:
+    """That the clutter's distractors find their spots at the scenario's seed (the drops only,
+    without physics: a few ms), so that too many are refused before a calibration or a scan."""
+    if scenario.clutter.count:
+        target = scenario.target
+        drop_poses(scenario, resting_pose(get_model(target.model), target.position_xy_m, target.rpy_deg))
 
 
 def given_scan(scenario: Scenario, out_dir: Path, scan_dir: Path | None, obj_id: int | None):

@@ -168,3 +168,23 @@ def test_truth_segmentation_takes_the_targets_visible_pixels_and_colour_does_not
                 assert np.array_equal(view.mask, truth.astype(bool))
             else:  # the other parts are as bright as the target: colour takes one of them, or several
                 assert view.mask is not None and not np.array_equal(view.mask, truth.astype(bool))
+
+
+def test_a_sweep_to_more_distractors_than_fit_is_refused_before_any_work(tmp_path, capsys):
+    # the base scenario has no clutter; the variant of the sweep asks for too much, and the
+    # trials' drops are checked before the calibration and the scans
+    path = write_scenario(tmp_path, SMALL_RUN)
+    out = tmp_path / "experiment"
+    args = [
+        "compare",
+        str(path),
+        "--trials",
+        "2",
+        "--sweep",
+        "clutter.count=0,40",
+        "--set",
+        "clutter.spread_m=0.1",
+    ]
+    assert main([*args, "--out", str(out)]) == 2
+    assert "finds no spot within clutter.spread_m = 0.1 m" in capsys.readouterr().err
+    assert not out.exists()
