@@ -70,7 +70,7 @@ def frame_meta(frame: Frame, file_name: str, target_instance_id: int) -> dict:
                     (frame.mask == target_instance_id).sum() / max(frame.target_silhouette_px, 1)
                 ),
             }
-        ),  # fmt: skip
+        ),
         "rgb": f"rgb/{file_name}",
         "depth": f"depth/{file_name}",
         "mask": f"mask/{file_name}",

@@ -43,7 +43,7 @@ class Frame:
     # six readings rad) (scanbot.sim.robot.Encoders.stream); None where a scan has none
     joint_stream: np.ndarray | None = None
     target_instance_id: int = 1  # the target's id in ``mask`` (the scenario's first object: 1)
-    # the target's pixels were nothing in front of it (BOP's visib_fract denominator); None
+    # the target's pixels with nothing in front of it (BOP's visib_fract denominator); None
     # where not rendered (no other object could hide it)
     target_silhouette_px: int | None = None
 
