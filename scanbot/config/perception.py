@@ -10,11 +10,16 @@ from scanbot.config.schema import SpecError, at_least, non_negative, one_of, par
 @dataclass(frozen=True)
 class SegmentationSpec:
     """Object segmentation (``method``): by colour, with HSV thresholds (OpenCV ranges: H 0-179, S
-    and V 0-255) or null for the automatic default (Otsu on V, the bright component nearest the
-    image centre); or ``truth``, the scan's own instance mask of the target (the simulator's or a
-    BOP scene's), to tell segmentation errors from estimator errors."""
+    and V 0-255) or null for the automatic default (Otsu on V, the largest bright component); ``depth``, from geometry (scanbot/perception/depth_segment.py: above the
+    table, split at depth steps, the component the camera aims at); or ``truth``, the scan's own
+    instance mask of the target (the simulator's or a BOP scene's), to tell segmentation errors
+    from estimator errors."""
 
-    method: str = param("colour", one_of("colour", "truth"))
+    method: str = param("colour", one_of("colour", "depth", "truth"))
+    table_z_m: float = 0.0  # the table top's height in the base frame (depth)
+    depth_table_clearance_m: float = param(0.003, positive)  # this close to the table is table
+    depth_max_height_m: float = param(0.5, positive)  # above the table: no part is taller
+    depth_step_m: float = param(0.006, positive)  # a jump between neighbours that parts surfaces
     hsv_low: tuple[int, int, int] | None = None
     hsv_high: tuple[int, int, int] | None = None
     min_pixels: int = param(50, at_least(1))

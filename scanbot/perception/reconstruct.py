@@ -23,6 +23,7 @@ from scanbot.geometry.camera import Intrinsics
 from scanbot.geometry.se3 import project_to_so3, transform_points
 from scanbot.kinematics import ur5
 from scanbot.lazy import lazy_module
+from scanbot.perception.depth_segment import segment_by_depth
 from scanbot.perception.icp import trimmed_icp
 from scanbot.perception.segment import segment_object
 from scanbot.sim.scan import Frame, believed_T_base_cam
@@ -110,6 +111,8 @@ def segment_and_backproject(
     by the scan's instance mask, which ``segmentation.method: truth`` takes."""
     if segmentation.method == "truth":
         mask = truth_mask & (depth_m > 0)
+    elif segmentation.method == "depth":
+        mask = segment_by_depth(depth_m, T_base_cam, intr, segmentation)
     else:
         mask = segment_object(rgb, depth_m, segmentation)
     if spec.mask_erosion_px > 0:  # silhouette pixels mix object and background depth

@@ -32,7 +32,8 @@ CLUTTER_STREAM = 0xC1A7  # the placement's random stream: apart from the scan's 
 PLACEMENT_TRIES = 200  # per distractor, before the spread is declared too small
 SETTLE_TIMESTEP_S = 0.002
 MAX_PENETRATION_M = 0.001  # deeper contacts after settling are refused, not scanned
-SETTLED_OVER_S, SETTLED_M, SETTLED_DEG = 0.5, 0.001, 1.0
+SETTLED_OVER_S, SETTLED_M = 0.5, 0.002
+JOINT_DAMPING = 5e-4  # N s/m and N m s/rad: a 0.1 kg part's rocking decays in about half a second
 ROLLING_FRICTION = (1.0, 0.02, 0.01)  # sliding, torsional (m), rolling (m): parts come to rest
 
 
@@ -130,7 +131,8 @@ def settle(scenario: Scenario, T_base_target: np.ndarray) -> list[Distractor]:
         mesh = load_mesh(info)
         _add_mesh(spec, f"d{k}", mesh.vertices, mesh.faces)
         body = spec.worldbody.add_body(name=f"d{k}", pos=T[:3, 3], quat=quat_wxyz_from_R(T[:3, :3]))
-        body.add_freejoint()
+        # a little damping stops a part rocking on a contact edge, which hulls keep up for seconds
+        body.add_freejoint().damping = np.array([JOINT_DAMPING, 0.0, 0.0])  # (linear term, higher orders)
         # rolling and torsional friction too (condim 6): a can on its side stops rolling
         body.add_geom(
             type=mujoco.mjtGeom.mjGEOM_MESH,
@@ -144,23 +146,24 @@ def settle(scenario: Scenario, T_base_target: np.ndarray) -> list[Distractor]:
     check = round(SETTLED_OVER_S / SETTLE_TIMESTEP_S)
     for _ in range(round(c.settle_s / SETTLE_TIMESTEP_S) - check):
         mujoco.mj_step(model, data)
-    # at rest: no distractor moved by more than SETTLED_M or SETTLED_DEG over SETTLED_OVER_S
-    # (contacts between hulls chatter at a few hundredths of a rad/s, in place); a pile still
-    # creeping gets up to twice settle_s more
+    # at rest: no point of any distractor moved more than SETTLED_M over SETTLED_OVER_S (its
+    # origin's shift plus its turn times its reach; hulls chatter and rock by a few hundredths of
+    # a rad/s in place); a pile still creeping gets up to twice settle_s more
+    reach_m = np.array([0.0, *(np.linalg.norm(load_mesh(info).vertices, axis=1).max() for info, _ in drops)])
     for _ in range(1 + round(2 * c.settle_s / SETTLED_OVER_S)):
         before = data.xpos.copy(), data.xmat.copy()
         for _ in range(check):
             mujoco.mj_step(model, data)
-        moved_m = float(np.linalg.norm(data.xpos - before[0], axis=1).max())
         cos = np.einsum("bi,bi->b", data.xmat, before[1]) / 2 - 0.5  # (trace(Ra^T Rb) - 1) / 2
-        turned_deg = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max())
-        if moved_m <= SETTLED_M and turned_deg <= SETTLED_DEG:
+        turned_rad = np.arccos(np.clip(cos, -1.0, 1.0))
+        moved_m = float((np.linalg.norm(data.xpos - before[0], axis=1) + turned_rad * reach_m).max())
+        if moved_m <= SETTLED_M:
             break
     else:
         raise ScanbotError(
-            f"clutter: the distractors still move after {3 * c.settle_s:g} s of physics "
-            f"({moved_m * 1000:.1f} mm, {turned_deg:.1f} deg in the last {SETTLED_OVER_S} s): raise "
-            "clutter.settle_s, or let them lean on less (a larger clutter.clearance_m)"
+            f"clutter: the distractors still move after {3 * c.settle_s:g} s of physics (a point of one by "
+            f"{moved_m * 1000:.1f} mm in the last {SETTLED_OVER_S} s): raise clutter.settle_s, or let them "
+            "lean on less (a larger clutter.clearance_m)"
         )
     deepest = min((data.contact[i].dist for i in range(data.ncon)), default=0.0)
     if deepest < -MAX_PENETRATION_M:

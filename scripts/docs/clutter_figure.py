@@ -6,7 +6,7 @@ takes as the target.
 Scans the default scene with four distractors piled against the tee (seed 0: clutter.count=4,
 spread_m=0.12, clearance_m=-0.04) into a temporary folder and draws frame ``--frame``: the colour
 image, the simulator's instance mask (the target red) with its visib_fract, and the target mask of
-``segmentation.method: colour`` and ``truth``, each with its IoU against the target's visible
+``segmentation.method: colour``, ``depth`` and ``truth``, each with its IoU against the target's visible
 pixels.
 """
 
@@ -57,13 +57,13 @@ def draw(args, tmp: Path) -> None:
     scenario = load_scenario(ROOT / "scenes" / "default.yaml", settings=PILE)
     truth = frame.truth_mask & (frame.depth_m > 0)
     masks = {}
-    for method in ("colour", "truth"):  # the masks the estimators' views take (eroded by 1 px)
+    for method in ("colour", "depth", "truth"):  # the masks the estimators' views take (eroded by 1 px)
         views = ViewSource.of_scan(scan, T_tool_cam=np.eye(4), segmentation=SegmentationSpec(method=method),
                                    reconstruction=scenario.reconstruction)  # fmt: skip
         view_mask = views.view(args.frame).mask
         masks[method] = np.zeros_like(truth) if view_mask is None else view_mask
     shown = []
-    for method, tint in (("colour", (255, 160, 0)), ("truth", (230, 60, 60))):
+    for method, tint in (("colour", (255, 160, 0)), ("depth", (60, 200, 220)), ("truth", (230, 60, 60))):
         im = frame.rgb.copy()
         im[masks[method]] = (0.45 * im[masks[method]] + 0.55 * np.array(tint)).astype(np.uint8)
         shown.append(panel(im, f"segmentation.method: {method}, IoU {mask_iou(masks[method], truth):.2f}"))
@@ -72,9 +72,20 @@ def draw(args, tmp: Path) -> None:
         panel(PALETTE[np.minimum(frame.mask, 7)], f"instance mask (target red), visib_fract {entry['visib_fract']:.2f}"),
         *shown,
     ]  # fmt: skip
-    sheet = Image.new("RGB", (960, 720))
+    sheet = Image.new("RGB", (1440, 720))
     for k, p in enumerate(panels):
-        sheet.paste(p, ((k % 2) * 480, (k // 2) * 360))
+        sheet.paste(p, ((k % 3) * 480, (k // 3) * 360))
+    legend = [
+        "IoU: each method's mask (as the estimators'",
+        "views take it: eroded by 1 px) against the",
+        "target's visible pixels in the instance mask.",
+        "",
+        "colour: the largest bright blob",
+        "depth: above the table, split at depth steps,",
+        "       the part under the image centre",
+        "truth: the instance mask itself",
+    ]
+    ImageDraw.Draw(sheet).multiline_text((980, 400), "\n".join(legend), fill=(230, 230, 230), spacing=8)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     sheet.quantize(256).save(args.out)
     print(f"-> {args.out}")

@@ -188,3 +188,57 @@ def test_a_sweep_to_more_distractors_than_fit_is_refused_before_any_work(tmp_pat
     assert main([*args, "--out", str(out)]) == 2
     assert "finds no spot within clutter.spread_m = 0.1 m" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_depth_segmentation_finds_the_target_in_a_pile_where_colour_takes_its_neighbours(tmp_path, capsys):
+    # the tee with parts leaning on it, all of one colour: colour segmentation takes the biggest
+    # bright blob (tee and neighbours); depth segmentation lifts the pixels off the table, splits
+    # them at depth steps and keeps the part the camera aims at
+    from scanbot.config import SegmentationSpec
+    from scanbot.perception.segment import mask_iou
+    from scanbot.perception.views import ViewSource
+    from scanbot.scan_io import load_scan
+
+    data = tiny_with(**SMALL_RUN, clutter={"count": 4, "spread_m": 0.12, "clearance_m": -0.04})
+    path = write_scenario(tmp_path, {**data, "seed": 0})
+    assert main(["scan", str(path), "--out", str(tmp_path / "scan")]) == 0, capsys.readouterr().out
+    scan = load_scan(tmp_path / "scan")
+    T_tool_cam = np.asarray(json.loads((tmp_path / "scan" / "scan.json").read_text())["T_tool_cam_true"])
+    scenario = load_scenario(path)
+    iou = {}
+    for method in ("colour", "depth"):
+        views = ViewSource.of_scan(
+            scan, T_tool_cam=T_tool_cam, segmentation=SegmentationSpec(method=method),
+            reconstruction=scenario.reconstruction,
+        )  # fmt: skip
+        iou[method] = [
+            mask_iou(views.view(i).mask, scan.load_frame(i).truth_mask & (scan.load_frame(i).depth_m > 0))
+            for i in range(len(scan.frames))
+        ]
+    assert np.median(iou["depth"]) > 0.7, iou
+    assert np.median(iou["depth"]) > np.median(iou["colour"]) + 0.2, iou
+
+
+def test_depth_segmentation_sees_nothing_on_an_empty_table():
+    from scanbot.config import SegmentationSpec
+    from scanbot.geometry.camera import Intrinsics
+    from scanbot.geometry.se3 import look_at
+    from scanbot.perception.depth_segment import segment_by_depth
+
+    intr = Intrinsics(width=160, height=120, fx=150.0, fy=150.0, cx=79.5, cy=59.5)
+    T_base_cam = look_at(np.array([0.3, 0.0, 0.4]), np.array([0.55, 0.0, 0.0]))
+    # the table plane z = 0 rendered exactly: depth along each pixel's ray to z = 0
+    u, v = np.meshgrid(np.arange(160.0), np.arange(120.0))
+    rays = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1)
+    dz = rays @ T_base_cam[2, :3]  # base-frame z per unit of camera depth
+    depth = np.where(dz < 0, -T_base_cam[2, 3] / np.minimum(dz, -1e-9), 0.0).astype(np.float32)
+    assert not segment_by_depth(depth, T_base_cam, intr, SegmentationSpec(method="depth")).any()
+    # a 30 mm block on it, under the image centre, is found
+    block = (np.abs(u - 80) < 15) & (np.abs(v - 60) < 15)
+    depth[block] -= 0.03 / np.abs(dz[block])
+    found = segment_by_depth(depth, T_base_cam, intr, SegmentationSpec(method="depth"))
+    assert mask_iou_of(found, block) > 0.9
+
+
+def mask_iou_of(a, b) -> float:
+    return float((a & b).sum() / (a | b).sum())
