@@ -10,10 +10,11 @@ from scanbot.config.schema import SpecError, at_least, non_negative, one_of, par
 @dataclass(frozen=True)
 class SegmentationSpec:
     """Object segmentation (``method``): by colour, with HSV thresholds (OpenCV ranges: H 0-179, S
-    and V 0-255) or null for the automatic default (Otsu on V, the largest bright component); ``depth``, from geometry (scanbot/perception/depth_segment.py: above the
-    table, split at depth steps, the component the camera aims at); or ``truth``, the scan's own
-    instance mask of the target (the simulator's or a BOP scene's), to tell segmentation errors
-    from estimator errors."""
+    and V 0-255) or null for the automatic default (Otsu on V, the largest bright component);
+    ``depth``, from geometry (scanbot/perception/depth_segment.py: above the table, split at
+    depth steps, the component the camera aims at); or ``truth``, the scan's own instance mask
+    of the target (the simulator's or a BOP scene's), to tell segmentation errors from
+    estimator errors."""
 
     method: str = param("colour", one_of("colour", "depth", "truth"))
     table_z_m: float = 0.0  # the table top's height in the base frame (depth)
