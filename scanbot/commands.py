@@ -17,6 +17,7 @@ from scanbot.estimators import parse_estimator_list
 from scanbot.io import atomic_path, claim_dir, claim_result_dir, digest, read_json, write_json
 from scanbot.lazy import import_open3d
 from scanbot.models import get_model
+from scanbot.perception.depth_segment import for_target
 from scanbot.perception.views import ViewSource
 from scanbot.rosbag.read import RECORDED, recorded_handeye
 from scanbot.scan_io import ScanRecord, load_scan
@@ -171,7 +172,7 @@ def run(
         views = ViewSource(
             intrinsics=intrinsics,
             T_tool_cam=T_tool_cam,
-            segmentation=scenario.segmentation,
+            segmentation=for_target(scenario.segmentation, get_model(*model).diameter_m),
             reconstruction=scenario.reconstruction,
             keep=keep,
         )

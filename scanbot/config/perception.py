@@ -21,6 +21,12 @@ class SegmentationSpec:
     depth_table_clearance_m: float = param(0.003, positive)  # this close to the table is table
     depth_max_height_m: float = param(0.5, positive)  # above the table: no part is taller
     depth_step_m: float = param(0.006, positive)  # a jump between neighbours that parts surfaces
+    # fragments this close in 3D to the target's join it while it stays within
+    # depth_max_extent_m (null: the target model's diameter x 1.1; 0: no joining)
+    depth_join_gap_m: float = param(0.012, positive)
+    depth_max_extent_m: float | None = param(None, non_negative)
+    # a fold of the surface sharper than this parts fragments too, in the last pass (0: never)
+    depth_crease_deg: float = param(50.0, within(0, 180))
     hsv_low: tuple[int, int, int] | None = None
     hsv_high: tuple[int, int, int] | None = None
     min_pixels: int = param(50, at_least(1))

@@ -37,8 +37,8 @@ def scan_differences(scenario: Scenario, scan_config: dict) -> list[tuple[str, A
     """Where the scenario's scan sections differ from those a scan was made with (its
     scan.json ``config``): (dotted key, the scenario's value, the scan's)."""
     ours = scenario.to_dict()
-    # a scan made before the clutter section existed had none
-    theirs = {"clutter": Scenario().to_dict()["clutter"], **scan_config}
+    # a scan made before the clutter section (or its bin keys) existed had the defaults
+    theirs = {**scan_config, "clutter": {**Scenario().to_dict()["clutter"], **scan_config.get("clutter", {})}}
     return differences({k: ours[k] for k in SCAN_SECTIONS}, {k: theirs.get(k) for k in SCAN_SECTIONS})
 
 

@@ -107,8 +107,10 @@ class Scenario:
     def scan_fingerprint(self) -> str:
         """Hash of what a scan depends on (not calibration, segmentation or estimation)."""
         d = self.to_dict()
-        # no clutter hashes as before the section existed: scans made then stay valid
-        return digest({k: d[k] for k in SCAN_SECTIONS if k != "clutter" or self.clutter.count})
+        # no clutter (no distractors, no bin) hashes as before the section existed: scans made
+        # then stay valid
+        empty = not self.clutter.count and self.clutter.bin_size_xy_m is None
+        return digest({k: d[k] for k in SCAN_SECTIONS if k != "clutter" or not empty})
 
     def calibration_fingerprint(self) -> str:
         """Hash of what a hand-eye calibration depends on (not the objects or the scan path)."""

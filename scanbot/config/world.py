@@ -43,7 +43,8 @@ class ClutterSpec:
     """Distractors around the target (scanbot/sim/clutter.py, docs/clutter.md): ``count``
     catalogue models drawn from ``models`` (empty: every catalogue model but the target's),
     dropped at seeded spots within ``spread_m`` of the target's centre with their bounding
-    circles ``clearance_m`` apart, and settled by MuJoCo's physics for ``settle_s``."""
+    circles ``clearance_m`` apart, and settled by MuJoCo's physics for ``settle_s``; with
+    ``bin_size_xy_m``, inside a bin's walls."""
 
     count: int = param(0, at_least(0))
     models: tuple[str, ...] = ()
@@ -55,6 +56,12 @@ class ClutterSpec:
     settle_s: float = param(3.0, within(0.5, 30))  # of physics; the last 0.5 s must move nothing
     density_kg_m3: float = param(1000.0, positive)
     rgb: tuple[float, float, float] = param((0.88, 0.88, 0.85), probability)
+    # an open box around the target: its inner size (x, y in the base frame), centred on the
+    # target's bounding-box centre; None: no bin. The distractors drop inside it.
+    bin_size_xy_m: tuple[float, float] | None = param(None, positive)
+    bin_wall_height_m: float = param(0.08, positive)
+    bin_wall_thickness_m: float = param(0.01, positive)
+    bin_rgb: tuple[float, float, float] = param((0.3, 0.33, 0.38), probability)
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ from scanbot.experiments.shared import estimator_key, trial_groups
 from scanbot.io import write_json
 from scanbot.stages.estimate import EstimationSetup, estimate_all
 from scanbot.stages.reconstruct import reconstruct_scan
+from scanbot.stages.results import reference_frame, segmentation_summary
 from scanbot.stages.scan import capture_scan
 
 REPORT_KEYS = ("points", "mean_surface_distance_mm", "p95_surface_distance_mm", "completeness_2mm")
@@ -93,6 +94,8 @@ def run_group(tasks: list[dict]) -> list[dict]:
                 "model": scan.target["model"],
                 "image_width": scan.intrinsics.width,
                 "reconstruction": {key: rec.report[key] for key in REPORT_KEYS},
+                "segmentation": segmentation_summary(scenario, rec.report),
+                "single_frame": reference_frame(scan, scenario.estimation),
                 "T_base_obj_gt": scan.target["T_base_obj_gt"],
             }
         )

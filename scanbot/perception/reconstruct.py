@@ -43,7 +43,8 @@ class FrameStep:
     icp_iterations: int
     icp_accepted: bool
     icp_weak_motions: int  # motions ICP could not see, kept at the encoders' pose
-    mask: np.ndarray
+    mask: np.ndarray  # the segmentation eroded by reconstruction.mask_erosion_px: the pixels fused
+    segmented_mask: np.ndarray  # the segmentation's own mask, before the erosion
     time_s: float
     raw_points_base: np.ndarray = field(repr=False, default=None)
     refined_points_base: np.ndarray = field(repr=False, default=None)
@@ -81,10 +82,10 @@ def frame_view(
     spec: ReconstructionSpec,
     segmentation: SegmentationSpec,
     kin=None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, o3d.geometry.PointCloud] | None:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, o3d.geometry.PointCloud, np.ndarray] | None:
     """One frame's object: (mask, the believed T_base_cam (believed_T_base_cam), raw points in the
-    base frame (N, 3), filtered cloud with camera-facing normals), or None when the
-    segmentation is empty. The single-view estimators see exactly this cloud."""
+    base frame (N, 3), filtered cloud with camera-facing normals, the mask before its erosion),
+    or None when the segmentation is empty. The single-view estimators see exactly this cloud."""
     T_base_cam = believed_T_base_cam(frame, T_tool_cam, kin)
     return segment_and_backproject(
         frame.rgb,
@@ -108,20 +109,22 @@ def segment_and_backproject(
     truth_mask: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, o3d.geometry.PointCloud] | None:
     """``frame_view`` for an image pair seen from T_base_cam; ``truth_mask``: the target's pixels
-    by the scan's instance mask, which ``segmentation.method: truth`` takes."""
+    by the scan's instance mask, which ``segmentation.method: truth`` takes. The fifth element is
+    the segmentation's own mask, before the erosion (what its IoU against the truth judges)."""
     if segmentation.method == "truth":
-        mask = truth_mask & (depth_m > 0)
+        segmented = truth_mask & (depth_m > 0)
     elif segmentation.method == "depth":
-        mask = segment_by_depth(depth_m, T_base_cam, intr, segmentation)
+        segmented = segment_by_depth(depth_m, T_base_cam, intr, segmentation)
     else:
-        mask = segment_object(rgb, depth_m, segmentation)
+        segmented = segment_object(rgb, depth_m, segmentation)
+    mask = segmented
     if spec.mask_erosion_px > 0:  # silhouette pixels mix object and background depth
         size = 2 * spec.mask_erosion_px + 1
         mask = cv2.erode(mask.astype(np.uint8), np.ones((size, size), np.uint8)).astype(bool)
     if mask.sum() < segmentation.min_pixels:
         return None
     raw = transform_points(T_base_cam, intr.depth_to_points(filter_depth(depth_m, spec), mask))
-    return mask, T_base_cam, raw, _frame_cloud(raw, T_base_cam[:3, 3], spec)
+    return mask, T_base_cam, raw, _frame_cloud(raw, T_base_cam[:3, 3], spec), segmented
 
 
 def _frame_cloud(
@@ -165,7 +168,7 @@ def reconstruct(
         if view is None:
             skipped.append(f"frame {frame.index}: empty segmentation, skipped")
             continue
-        mask, T_base_cam, raw, cloud = view
+        mask, T_base_cam, raw, cloud, segmented_mask = view
         if segmented is not None:
             cloud = o3d.geometry.PointCloud(cloud)  # a copy: ICP moves it, the merge grows it
         correction = np.eye(4)
@@ -202,6 +205,7 @@ def reconstruct(
             icp_accepted=bool(not np.array_equal(correction, np.eye(4))),
             icp_weak_motions=weak,
             mask=mask,
+            segmented_mask=segmented_mask,
             time_s=time.perf_counter() - t0,
             raw_points_base=raw,
             refined_points_base=transform_points(correction, raw),

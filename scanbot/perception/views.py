@@ -18,6 +18,8 @@ import numpy as np
 
 from scanbot.config import ReconstructionSpec, SegmentationSpec
 from scanbot.geometry.camera import Intrinsics
+from scanbot.models import get_model
+from scanbot.perception.depth_segment import for_target
 from scanbot.perception.freespace import FreeSpace
 from scanbot.perception.reconstruct import segment_and_backproject
 from scanbot.sim.scan import Frame, believed_T_base_cam
@@ -31,6 +33,10 @@ class ObjectCloud:
     normals_base: np.ndarray  # (N, 3) unit, outward
     frames: list[int] = field(default_factory=list)  # the scan frames it comes from
     free_space: FreeSpace | None = None  # what those frames' depth images saw, for scoring poses
+
+
+def target_diameter_m(scan) -> float:
+    return get_model(scan.target["model"], scan.models_dir).diameter_m
 
 
 class View:
@@ -66,7 +72,7 @@ class View:
 
     def segmentation(self):
         """segment_and_backproject's result for this view (mask, T_base_cam, raw points, the
-        filtered open3d cloud), or None: what the reconstruction fuses for the frame. Shared:
+        filtered open3d cloud, the mask before erosion), or None: what the reconstruction fuses for the frame. Shared:
         copy the cloud before changing it."""
         return self._segmented[2]
 
@@ -119,6 +125,8 @@ class ViewSource:
 
     @classmethod
     def of_scan(cls, scan, *, loaded: dict[int, Frame] | None = None, **kwargs) -> ViewSource:
+        """Views of the scan's frames; the segmentation knows its target's size (for_target)."""
+        kwargs["segmentation"] = for_target(kwargs["segmentation"], target_diameter_m(scan))
         return cls(
             intrinsics=scan.intrinsics,
             keep=set(scan.keyframes),

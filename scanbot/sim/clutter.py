@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from scanbot.config import Scenario
+from scanbot.config import ClutterSpec, Scenario
 from scanbot.errors import ScanbotError
 from scanbot.geometry.se3 import R_from_quat_wxyz, make_T, quat_wxyz_from_R
 from scanbot.models import ModelInfo, get_model, load_mesh
@@ -34,6 +34,7 @@ SETTLE_TIMESTEP_S = 0.002
 MAX_PENETRATION_M = 0.001  # deeper contacts after settling are refused, not scanned
 SETTLED_OVER_S, SETTLED_M = 0.5, 0.002
 JOINT_DAMPING = 5e-4  # N s/m and N m s/rad: a 0.1 kg part's rocking decays in about half a second
+NOSLIP_ITERATIONS = 4
 ROLLING_FRICTION = (1.0, 0.02, 0.01)  # sliding, torsional (m), rolling (m): parts come to rest
 
 
@@ -57,19 +58,67 @@ def _footprint_radius(vertices: np.ndarray) -> float:
     return float(np.sqrt((xy**2).sum(axis=1)).max())
 
 
+def target_vertices(scenario: Scenario, T_base_target: np.ndarray) -> np.ndarray:
+    """The target's mesh vertices (N, 3) in the base frame, in metres."""
+    vertices = load_mesh(get_model(scenario.target.model)).vertices
+    return vertices @ T_base_target[:3, :3].T + T_base_target[:3, 3]
+
+
+def bin_walls(clutter: ClutterSpec, centre_xy: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The bin's four walls as boxes (centre, half sizes; base frame, metres) standing on the
+    table around ``centre_xy`` (the target's bounding-box centre); none without a bin."""
+    if clutter.bin_size_xy_m is None:
+        return []
+    (ix, iy), t, h = (
+        np.asarray(clutter.bin_size_xy_m) / 2,
+        clutter.bin_wall_thickness_m,
+        clutter.bin_wall_height_m,
+    )
+    cx, cy = centre_xy
+    return [
+        (np.array([cx + sx * (ix + t / 2), cy, h / 2]), np.array([t / 2, iy + t, h / 2])) for sx in (1, -1)
+    ] + [(np.array([cx, cy + sy * (iy + t / 2), h / 2]), np.array([ix, t / 2, h / 2])) for sy in (1, -1)]
+
+
+def scenario_bin_walls(scenario: Scenario, T_base_target: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``bin_walls`` of the scenario's bin, around its target at T_base_target."""
+    if scenario.clutter.bin_size_xy_m is None:
+        return []
+    placed = target_vertices(scenario, T_base_target)
+    return bin_walls(scenario.clutter, (placed[:, :2].min(axis=0) + placed[:, :2].max(axis=0)) / 2)
+
+
+def check_bin(scenario: Scenario, T_base_target: np.ndarray) -> None:
+    """A bin the target does not fit in is refused, with the key named."""
+    size = scenario.clutter.bin_size_xy_m
+    if size is None:
+        return
+    placed = target_vertices(scenario, T_base_target)
+    lo, hi = placed.min(axis=0), placed.max(axis=0)
+    if np.any(hi[:2] - lo[:2] >= np.asarray(size)):
+        raise ScanbotError(
+            f"clutter.bin_size_xy_m = {list(size)} m is smaller than the target "
+            f"({(hi[0] - lo[0]) * 1000:.0f} x {(hi[1] - lo[1]) * 1000:.0f} mm in the table plane): enlarge it"
+        )
+
+
 def drop_poses(scenario: Scenario, T_base_target: np.ndarray) -> list[tuple[ModelInfo, np.ndarray]]:
-    """The distractors' seeded drop poses T_base_obj, before physics."""
+    """The distractors' seeded drop poses T_base_obj, before physics; inside the bin if there
+    is one."""
     c = scenario.clutter
+    check_bin(scenario, T_base_target)
     rng = np.random.default_rng([scenario.seed, CLUTTER_STREAM])
     names = distractor_models(scenario)
-    target_info = get_model(scenario.target.model)
-    target_vertices = load_mesh(target_info).vertices @ T_base_target[:3, :3].T + T_base_target[:3, 3]
-    lo, hi = target_vertices.min(axis=0), target_vertices.max(axis=0)
+    placed = target_vertices(scenario, T_base_target)
+    lo, hi = placed.min(axis=0), placed.max(axis=0)
     centre = (lo[:2] + hi[:2]) / 2
-    circles = [(centre, _footprint_radius(target_vertices), hi[2])]  # (xy centre, radius, top z)
-    half = np.asarray(scenario.table.size_xy_m) / 2
-    table_lo = np.asarray(scenario.table.center_xy_m) - half
-    table_hi = np.asarray(scenario.table.center_xy_m) + half
+    circles = [(centre, _footprint_radius(placed), hi[2])]  # (xy centre, radius, top z)
+    if c.bin_size_xy_m is None:  # the spots must lie on the table, or inside the bin
+        half = np.asarray(scenario.table.size_xy_m) / 2
+        area_lo = np.asarray(scenario.table.center_xy_m) - half
+        area_hi = np.asarray(scenario.table.center_xy_m) + half
+    else:
+        area_lo, area_hi = centre - np.asarray(c.bin_size_xy_m) / 2, centre + np.asarray(c.bin_size_xy_m) / 2
     drops = []
     for k in range(c.count):
         info = get_model(names[int(rng.integers(len(names)))])
@@ -81,15 +130,20 @@ def drop_poses(scenario: Scenario, T_base_target: np.ndarray) -> list[tuple[Mode
             angle = rng.uniform(0, 2 * np.pi)
             spot = centre + r * np.array([np.cos(angle), np.sin(angle)])
             free = all(np.linalg.norm(spot - o) >= radius + ro + c.clearance_m for o, ro, _ in circles)
-            inside = np.all(spot - radius >= table_lo) and np.all(spot + radius <= table_hi)
+            inside = np.all(spot - radius >= area_lo) and np.all(spot + radius <= area_hi)
             if free and inside:
                 break
         else:
             raise ScanbotError(
                 f"clutter: distractor {k + 1} of {c.count} ({info.name}, {2 * radius * 1000:.0f} mm across) "
                 f"finds no spot within clutter.spread_m = {c.spread_m} m of the target, "
-                f"clutter.clearance_m = {c.clearance_m} m clear of the others: lower clutter.count "
-                "or raise clutter.spread_m"
+                f"clutter.clearance_m = {c.clearance_m} m clear of the others"
+                + (
+                    ""
+                    if c.bin_size_xy_m is None
+                    else f", inside clutter.bin_size_xy_m = {list(c.bin_size_xy_m)} m"
+                )
+                + ": lower clutter.count or raise clutter.spread_m"
             )
         # a negative clearance lets bounding circles overlap: then it drops from above the
         # tops it overlaps, onto them, never starting inside one
@@ -118,12 +172,17 @@ def settle(scenario: Scenario, T_base_target: np.ndarray) -> list[Distractor]:
     spec = mujoco.MjSpec()
     spec.option.timestep = SETTLE_TIMESTEP_S
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # soft contacts let a leaning part creep down its neighbour by millimetres a second; the
+    # no-slip pass makes static friction hold, so piles come to rest as real ones do
+    spec.option.noslip_iterations = NOSLIP_ITERATIONS
     t = scenario.table
     spec.worldbody.add_geom(
         type=mujoco.mjtGeom.mjGEOM_BOX,
         size=[t.size_xy_m[0] / 2, t.size_xy_m[1] / 2, 0.02],
         pos=[t.center_xy_m[0], t.center_xy_m[1], -0.02],
     )
+    for centre, half in scenario_bin_walls(scenario, T_base_target):
+        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=half, pos=centre)
     target = load_mesh(get_model(scenario.target.model))
     _add_mesh(spec, "target", target.vertices @ T_base_target[:3, :3].T + T_base_target[:3, 3], target.faces)
     spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname="target")
@@ -157,6 +216,7 @@ def settle(scenario: Scenario, T_base_target: np.ndarray) -> list[Distractor]:
         cos = np.einsum("bi,bi->b", data.xmat, before[1]) / 2 - 0.5  # (trace(Ra^T Rb) - 1) / 2
         turned_rad = np.arccos(np.clip(cos, -1.0, 1.0))
         moved_m = float((np.linalg.norm(data.xpos - before[0], axis=1) + turned_rad * reach_m).max())
+
         if moved_m <= SETTLED_M:
             break
     else:

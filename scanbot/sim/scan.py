@@ -131,7 +131,7 @@ class Scanner:
             horizon_s=float(self.times_s[-1]) + 1.0,
         )
         renderer = RGBDRenderer(self.world)
-        occluders = len(self.world.objects) > 1  # only other objects make visib_fract differ from 1
+        occluders = self.world.occluders  # only other objects or a bin make visib_fract differ from 1
         keyframes = set(self.keyframes)
         T_base_obj = [o.T_base_obj.copy() for o in self.world.objects]
         pending: deque[Future] = deque()

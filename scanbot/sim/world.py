@@ -15,12 +15,13 @@ from scanbot.geometry.camera import Intrinsics, convert_camera_axes
 from scanbot.geometry.se3 import make_T, quat_wxyz_from_R, rpy_to_R, transform_points
 from scanbot.models import ModelInfo, get_model, load_mesh
 from scanbot.robot_description import JOINT_NAMES, TOOL_LINK, urdf_text_for_simulation
-from scanbot.sim.clutter import settle
+from scanbot.sim.clutter import scenario_bin_walls, settle
 
 CAMERA_NAME = "rgbd"
 ROBOT_RGBA = (0.62, 0.66, 0.72, 1.0)
 ARMATURE_KGM2 = (0.4, 0.4, 0.25, 0.08, 0.08, 0.08)  # reflected rotor inertia of the UR gearboxes
 TABLE_THICKNESS_M = 0.04
+BIN_WALL = "bin_wall_"  # the bin's wall geoms: bin_wall_0 .. bin_wall_3
 TARGET_GROUP = 1  # the target's geom group where other objects could hide it (visible by default)
 
 
@@ -67,6 +68,7 @@ class World:
     tool_body_id: int
     geom_instance: np.ndarray  # per geom: instance id of its object, 0 for everything else
     T_base_board: np.ndarray | None = None  # ChArUco board frame (OpenCV board axes), if placed
+    occluders: bool = False  # other objects or a bin could hide the target (visib_fract below 1)
 
     @property
     def target(self) -> PlacedObject:
@@ -129,7 +131,8 @@ def build_world(scenario: Scenario, *, with_objects: bool = True, with_board: bo
     for obj in objects:
         body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, obj.body_name)
         geom_instance[model.geom_bodyid == body_id] = obj.instance_id
-    if len(objects) > 1:  # the target alone in geom group TARGET_GROUP: its silhouette unoccluded
+    occluders = len(objects) > 1 or scenario.clutter.bin_size_xy_m is not None
+    if with_objects and occluders:  # the target alone in geom group TARGET_GROUP: its silhouette unoccluded
         model.geom_group[:] = 0
         model.geom_group[geom_instance == objects[0].instance_id] = TARGET_GROUP
     joint_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in JOINT_NAMES]
@@ -144,6 +147,7 @@ def build_world(scenario: Scenario, *, with_objects: bool = True, with_board: bo
         tool_body_id=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, TOOL_LINK),
         geom_instance=geom_instance,
         T_base_board=T_base_board,
+        occluders=with_objects and occluders,
     )
 
 
@@ -189,6 +193,14 @@ def _add_objects(spec: mujoco.MjSpec, scenario: Scenario) -> list[PlacedObject]:
         placed.append(_add_object(spec, len(placed), info, T_base_obj, obj.rgb))
     for d in settle(scenario, placed[0].T_base_obj):
         placed.append(_add_object(spec, len(placed), d.info, d.T_base_obj, scenario.clutter.rgb))
+    for k, (centre, half) in enumerate(scenario_bin_walls(scenario, placed[0].T_base_obj)):
+        spec.worldbody.add_geom(
+            name=f"{BIN_WALL}{k}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=half,
+            pos=centre,
+            rgba=[*scenario.clutter.bin_rgb, 1.0],
+        )
     return placed
 
 

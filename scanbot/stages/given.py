@@ -27,8 +27,9 @@ def check_scenario_models(scenario: Scenario) -> None:
 
 def check_clutter_drops(scenario: Scenario) -> None:
     """That the clutter's distractors find their spots at the scenario's seed (the drops only,
-    without physics: a few ms), so that too many are refused before a calibration or a scan."""
-    if scenario.clutter.count:
+    without physics: a few ms), and that the target fits in the bin, so that too many, or too
+    small a bin, are refused before a calibration or a scan."""
+    if scenario.clutter.count or scenario.clutter.bin_size_xy_m is not None:
         target = scenario.target
         drop_poses(scenario, resting_pose(get_model(target.model), target.position_xy_m, target.rpy_deg))
 
@@ -49,7 +50,8 @@ def given_scan(scenario: Scenario, out_dir: Path, scan_dir: Path | None, obj_id:
     if scenario.segmentation.method == "truth" and not scan.has_truth:
         raise ScanbotError(
             f"segmentation.method: truth takes the target's pixels from the scan's ground truth, and {scan_dir} "
-            "has none (a recording): use segmentation.method: colour"
+            "has none (a recording): use segmentation.method: colour (a target of one colour) or depth (a target "
+            "standing out of the table or a cluttered bin)"
         )
     return scan, scan_dir, notes
 

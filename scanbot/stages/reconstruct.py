@@ -18,10 +18,11 @@ from scanbot.evaluation.surface import (
     visible_surface_samples,
 )
 from scanbot.models import get_model, load_mesh
+from scanbot.perception.depth_segment import for_target
 from scanbot.perception.freespace import FreeSpace
 from scanbot.perception.reconstruct import Reconstruction, reconstruct
 from scanbot.perception.segment import mask_iou
-from scanbot.perception.views import ObjectCloud, ViewSource
+from scanbot.perception.views import ObjectCloud, ViewSource, target_diameter_m
 from scanbot.sim.scan import Frame
 from scanbot.viz.rerun_log import RerunLog
 
@@ -71,6 +72,7 @@ def reconstruct_scan(
     the scan, whose keyframe segmentations the reconstruction shares when they were made with
     the same settings (each keyframe is segmented once)."""
     T_tool_cam = T_tool_cam_for_pipeline(calibration, handeye)
+    segmentation = for_target(segmentation, target_diameter_m(scan))
     shared = views is not None and views.same_views(
         intrinsics=scan.intrinsics,
         T_tool_cam=T_tool_cam,
@@ -175,6 +177,10 @@ def reconstruction_report(
                 "index": step.index,
                 "object_pixels": step.points,
                 "segmentation_iou": mask_iou(step.mask, gt.mask == target_id),
+                # the segmentation's own mask (before the erosion) against the target's visible
+                # pixels with depth: what a segmentation method is judged by (docs/clutter.md)
+                "target_iou": mask_iou(step.segmented_mask, (gt.mask == target_id) & (gt.depth_m > 0)),
+                "visib_fract": float(scan.frames[step.index].get("visib_fract", 1.0)),
                 "icp_rmse_mm": None if step.icp_rmse_m is None else step.icp_rmse_m * 1000,
                 "icp_iterations": step.icp_iterations,
                 "icp_accepted": step.icp_accepted,

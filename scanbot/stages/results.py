@@ -171,6 +171,22 @@ def reference_frame(scan, estimation: EstimationSpec) -> int:
     return keyframes[len(keyframes) // 2] if single is None else single
 
 
+def segmentation_summary(scenario: Scenario, report: dict) -> dict:
+    """The segmentation method and, with ground truth, each fused keyframe's target IoU (the
+    segmentation's mask before erosion against the target's visible pixels) and visib_fract."""
+    frames = [f for f in report["per_frame"] if "target_iou" in f]
+    ious = [f["target_iou"] for f in frames]
+    return {
+        "method": scenario.segmentation.method,
+        "target_iou_median": float(np.median(ious)) if ious else None,
+        "target_iou_min": float(np.min(ious)) if ious else None,
+        "per_frame": [
+            {"index": f["index"], "target_iou": f["target_iou"], "visib_fract": f["visib_fract"]}
+            for f in frames
+        ],
+    }
+
+
 def results_payload(scenario: Scenario, scan, rec, estimators: dict) -> dict:
     """results.json: the run's identity, the reconstruction's figures (``rec``, a
     ReconstructionResult) and every estimate."""
@@ -187,5 +203,6 @@ def results_payload(scenario: Scenario, scan, rec, estimators: dict) -> dict:
             for k in ("points", "mean_surface_distance_mm", "p95_surface_distance_mm", "completeness_2mm")
         },
         "handeye": rec.report["handeye"],
+        "segmentation": segmentation_summary(scenario, rec.report),
         "estimators": estimators,
     }

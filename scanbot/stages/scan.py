@@ -83,6 +83,7 @@ def record_scan(
                 table_spec=scenario.table,
                 colors=scene_colours(scenario, len(header["objects"])),
                 target_id=header["target_instance_id"],
+                clutter=scenario.clutter,
             )
         bar = tqdm(
             scanner.frames(), total=len(scanner.times_s), desc="scan", unit="frame", disable=not progress

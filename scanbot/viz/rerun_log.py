@@ -193,6 +193,21 @@ class RerunLog:
             static=True,
         )
 
+    def log_bin(self, walls: list[tuple[np.ndarray, np.ndarray]], rgb: tuple) -> None:
+        """The bin's walls: (centre, half sizes) boxes in the base frame, metres."""
+        if walls:
+            self.log(
+                "world/bin",
+                rr.CoordinateFrame(BASE_FRAME),
+                rr.Boxes3D(
+                    centers=[c for c, _ in walls],
+                    half_sizes=[h for _, h in walls],
+                    colors=[tuple(round(255 * v) for v in rgb)],
+                    fill_mode="solid",
+                ),
+                static=True,
+            )
+
     # -- the scan, per frame -------------------------------------------------------------------
 
     def log_scan_frame(self, frame, *, keyframe: bool) -> None:

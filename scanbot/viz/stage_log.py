@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from scanbot.geometry.se3 import transform_points
 from scanbot.models import get_model, load_mesh
+from scanbot.sim.clutter import bin_walls
 from scanbot.sim.world import TABLE_THICKNESS_M
 from scanbot.viz.rerun_log import RerunLog
 
@@ -20,11 +22,13 @@ def log_scene(
     colors,
     models_dir=None,
     target_id: int = 1,
+    clutter=None,
 ) -> None:
     """The robot, the camera model (hung at the hand-eye transform ``T_tool_cam`` the recording
     shows as believed), the table and the objects at their true poses. ``objects``: scan.json's
     entries (model, instance_id, T_base_obj_gt); ``colors``: an RGB per object; ``target_id``: the
-    target's instance id (blue in the masks, the other objects grey). Without
+    target's instance id (blue in the masks, the other objects grey); ``clutter``: the
+    scenario's clutter section, whose bin is drawn around the target. Without
     ``T_tool_cam`` (a BOP scene: no robot, no table) the camera is placed per frame at the pose
     the scene states."""
     if T_tool_cam is not None:
@@ -36,6 +40,13 @@ def log_scene(
             continue
         info = get_model(o["model"], models_dir)
         rlog.log_object(o["instance_id"], info.name, load_mesh(info), np.asarray(o["T_base_obj_gt"]), rgb)
+    target = next((o for o in objects if o["instance_id"] == target_id), None)
+    if clutter is not None and clutter.bin_size_xy_m is not None and target and target["T_base_obj_gt"]:
+        vertices = transform_points(
+            np.asarray(target["T_base_obj_gt"]), load_mesh(get_model(target["model"], models_dir)).vertices
+        )
+        centre_xy = (vertices[:, :2].min(axis=0) + vertices[:, :2].max(axis=0)) / 2
+        rlog.log_bin(bin_walls(clutter, centre_xy), clutter.bin_rgb)
 
 
 def scene_colours(scenario, count: int) -> list[tuple[float, float, float]]:
@@ -59,6 +70,7 @@ def log_recorded_scan(rlog: RerunLog, scan, scenario, T_tool_cam: np.ndarray) ->
         colors=scene_colours(scenario, len(objects)) if own else [(0.88, 0.88, 0.85)] * len(objects),
         models_dir=scan.models_dir,
         target_id=scan.meta["target_instance_id"],
+        clutter=scenario.clutter if own else None,
     )
     for i in range(len(scan.frames)):
         frame = scan.load_frame(i)

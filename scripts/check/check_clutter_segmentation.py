@@ -4,8 +4,9 @@ per seed, the median and the lowest IoU over the keyframes, and the target's med
     python scripts/check/check_clutter_segmentation.py [scenes/default.yaml] [--seeds 5]
         [--set clutter.count=4 --set clutter.spread_m=0.12 --set clutter.clearance_m=-0.04]
 
-The masks are those the estimators' views take (eroded by reconstruction.mask_erosion_px), the
-truth the target's visible pixels in the simulator's instance mask; the views sit at the true
+The masks are each segmentation's own (before the views erode them by
+reconstruction.mask_erosion_px), as results.json's ``segmentation`` judges them; the truth is the
+target's visible pixels with depth in the simulator's instance mask. The views sit at the true
 hand-eye transform (segmentation does not depend on a calibration's error here).
 """
 
@@ -55,7 +56,9 @@ def main() -> int:
                                        segmentation=SegmentationSpec(method=method),
                                        reconstruction=scenario.reconstruction)  # fmt: skip
             ious = [
-                0.0 if views.view(i).mask is None else mask_iou(views.view(i).mask, truth[i])
+                0.0
+                if views.view(i).segmentation() is None
+                else mask_iou(views.view(i).segmentation()[4], truth[i])
                 for i in scan.keyframes
             ]
             medians[method].append(float(np.median(ious)))

@@ -1,13 +1,14 @@
 """The figure of docs/clutter.md: a cluttered frame, its instance mask and what each segmentation
 takes as the target.
 
-    python scripts/docs/clutter_figure.py [--out docs/clutter/frame.png] [--frame 0]
+    python scripts/docs/clutter_figure.py [--scene scenes/clutter_pvc_junction_box.yaml]
+        [--seed 0] [--frame 50] [--out docs/clutter/frame.png]
 
-Scans the default scene with four distractors piled against the tee (seed 0: clutter.count=4,
-spread_m=0.12, clearance_m=-0.04) into a temporary folder and draws frame ``--frame``: the colour
-image, the simulator's instance mask (the target red) with its visib_fract, and the target mask of
-``segmentation.method: colour``, ``depth`` and ``truth``, each with its IoU against the target's visible
-pixels.
+Scans the scene (default: the junction box in a bin under five other parts) into a temporary
+folder and draws frame ``--frame``: the colour image, the simulator's instance mask (the target
+red) with its visib_fract, and the target mask of ``segmentation.method: colour``, ``depth`` and
+``truth``, each with its IoU against the target's visible pixels (the masks before the views
+erode them, as results.json's ``segmentation`` judges them).
 """
 
 from __future__ import annotations
@@ -26,7 +27,6 @@ from scanbot.perception.views import ViewSource
 from scanbot.scan_io import load_scan
 
 ROOT = Path(__file__).resolve().parents[2]
-PILE = ["clutter.count=4", "clutter.spread_m=0.12", "clutter.clearance_m=-0.04", "seed=0"]
 PALETTE = np.array([[0, 0, 0], [230, 60, 60], [70, 190, 90], [70, 110, 230], [230, 190, 50], [190, 80, 200],
                     [80, 200, 200], [240, 240, 240]], np.uint8)  # fmt: skip
 
@@ -41,34 +41,37 @@ def panel(image: np.ndarray, title: str) -> Image.Image:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "clutter" / "frame.png")
-    parser.add_argument("--frame", type=int, default=0)
+    parser.add_argument("--scene", type=Path, default=ROOT / "scenes" / "clutter_pvc_junction_box.yaml")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--frame", type=int, default=50)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="clutter_figure-") as tmp:  # the scan is drawn from, then dropped
         draw(args, Path(tmp))
 
 
 def draw(args, tmp: Path) -> None:
-    sets = [a for s in PILE for a in ("--set", s)]
-    if scanbot(["scan", str(ROOT / "scenes" / "default.yaml"), *sets, "--out", str(tmp / "scan"), "--quiet"]):
+    sets = ["--set", f"seed={args.seed}"]
+    if scanbot(["scan", str(args.scene), *sets, "--out", str(tmp / "scan"), "--quiet"]):
         raise SystemExit("the scan failed")
     scan = load_scan(tmp / "scan")
     frame = scan.load_frame(args.frame)
     entry = scan.frames[args.frame]
-    scenario = load_scenario(ROOT / "scenes" / "default.yaml", settings=PILE)
+    scenario = load_scenario(args.scene, settings=[f"seed={args.seed}"])
     truth = frame.truth_mask & (frame.depth_m > 0)
+    T_tool_cam = np.asarray(scan.meta["T_tool_cam_true"])
     masks = {}
-    for method in ("colour", "depth", "truth"):  # the masks the estimators' views take (eroded by 1 px)
-        views = ViewSource.of_scan(scan, T_tool_cam=np.eye(4), segmentation=SegmentationSpec(method=method),
+    for method in ("colour", "depth", "truth"):  # each segmentation's own mask, before the erosion
+        views = ViewSource.of_scan(scan, T_tool_cam=T_tool_cam, segmentation=SegmentationSpec(method=method),
                                    reconstruction=scenario.reconstruction)  # fmt: skip
-        view_mask = views.view(args.frame).mask
-        masks[method] = np.zeros_like(truth) if view_mask is None else view_mask
+        seen = views.view(args.frame).segmentation()
+        masks[method] = np.zeros_like(truth) if seen is None else seen[4]
     shown = []
     for method, tint in (("colour", (255, 160, 0)), ("depth", (60, 200, 220)), ("truth", (230, 60, 60))):
         im = frame.rgb.copy()
         im[masks[method]] = (0.45 * im[masks[method]] + 0.55 * np.array(tint)).astype(np.uint8)
         shown.append(panel(im, f"segmentation.method: {method}, IoU {mask_iou(masks[method], truth):.2f}"))
     panels = [
-        panel(frame.rgb, f"frame {args.frame}: the tee among 4 distractors"),
+        panel(frame.rgb, f"{scenario.name}, seed {args.seed}, frame {args.frame}: the {scan.target['model']} among {len(scan.meta['objects']) - 1} others"),
         panel(PALETTE[np.minimum(frame.mask, 7)], f"instance mask (target red), visib_fract {entry['visib_fract']:.2f}"),
         *shown,
     ]  # fmt: skip
@@ -76,13 +79,14 @@ def draw(args, tmp: Path) -> None:
     for k, p in enumerate(panels):
         sheet.paste(p, ((k % 3) * 480, (k // 3) * 360))
     legend = [
-        "IoU: each method's mask (as the estimators'",
-        "views take it: eroded by 1 px) against the",
-        "target's visible pixels in the instance mask.",
+        "IoU: each method's mask against the target's",
+        "visible pixels with depth (instance mask).",
         "",
         "colour: the largest bright blob",
-        "depth: above the table, split at depth steps,",
-        "       the part under the image centre",
+        "depth: above the table, split at depth steps",
+        "       and folds; the fragment under the image",
+        "       centre, joined by the fragments next to",
+        "       it while it stays the target's size",
         "truth: the instance mask itself",
     ]
     ImageDraw.Draw(sheet).multiline_text((980, 400), "\n".join(legend), fill=(230, 230, 230), spacing=8)

@@ -87,3 +87,16 @@ def test_surfaces_seen_at_grazing_angles_are_not_judged():
         tilt = np.radians(tilt_deg)
         n = np.tile([np.sin(tilt), 0.0, np.cos(tilt)], (len(points), 1))  # camera straight above
         assert free.violation(floating, points, n) == (1.0 if judged else 0.0), tilt_deg
+
+
+def test_a_neighbour_in_front_of_the_target_occludes_it_and_does_not_contradict_its_pose():
+    # clutter: a part 6 cm above the table hides half of a square on the table; the square's
+    # true pose is not seen through (the neighbour is nearer than it, not farther), a pose
+    # floating in front of the neighbour is
+    points, normals = square()
+    depth = table_seen()
+    depth[:, : INTR.width // 2] = 0.5 - 0.06  # the neighbour over the left half of the image
+    free = FreeSpace.of_images([depth], [CAMERA], INTR.K)
+    assert free.violation(make_T(np.eye(3), np.zeros(3)), points, normals) == 0.0
+    above_both = make_T(np.eye(3), np.array([0.0, 0.0, 0.09]))
+    assert free.violation(above_both, points, normals) == 1.0

@@ -1,0 +1,14 @@
+# A carton on the open table (no bin) with four parts dropped onto and around it.
+# docs/clutter.md; scripts/docs/clutter_results.py runs every scenes/clutter_*.yaml.
+name: clutter_carton
+seed: 0
+objects:
+  - model: carton
+    position_xy_m: [0.55, 0.0]
+    rpy_deg: [0.0, 0.0, 25.0]
+segmentation:
+  method: depth
+clutter:
+  count: 4
+  spread_m: 0.08
+  clearance_m: -0.1

@@ -1,0 +1,15 @@
+# A PVC junction box in a bin under a pile of five other parts, the most hidden target.
+# docs/clutter.md; scripts/docs/clutter_results.py runs every scenes/clutter_*.yaml.
+name: clutter_pvc_junction_box
+seed: 0
+objects:
+  - model: pvc_junction_box
+    position_xy_m: [0.55, 0.0]
+    rpy_deg: [0.0, 0.0, 25.0]
+segmentation:
+  method: depth
+clutter:
+  count: 5
+  spread_m: 0.06
+  clearance_m: -0.14
+  bin_size_xy_m: [0.5, 0.4]

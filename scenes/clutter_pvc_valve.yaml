@@ -1,0 +1,15 @@
+# A PVC valve in a bin with four other parts dropped onto and around it.
+# docs/clutter.md; scripts/docs/clutter_results.py runs every scenes/clutter_*.yaml.
+name: clutter_pvc_valve
+seed: 0
+objects:
+  - model: pvc_valve
+    position_xy_m: [0.55, 0.0]
+    rpy_deg: [0.0, 0.0, 25.0]
+segmentation:
+  method: depth
+clutter:
+  count: 4
+  spread_m: 0.08
+  clearance_m: -0.1
+  bin_size_xy_m: [0.5, 0.4]
