@@ -159,6 +159,7 @@ INVALID: dict[str, list] = {
     "reconstruction.sor_neighbors": [0],
     "reconstruction.sor_std_ratio": [0.0],
     "reconstruction.normal_radius_m": [0.0],
+    "reconstruction.mask_consensus": [-0.1, 1.5],
     "estimation.estimators": [[], ["sift"], ["sift", "surf"], ["pca", "pca"], "pca"],
     "estimation.fusion": [["voting"], ["ransac", "ransac"]],
     "estimation.single_frame": [-1, "middle", 140],  # 140: the default scan has frames 0..139

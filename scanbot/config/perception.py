@@ -70,3 +70,7 @@ class ReconstructionSpec:
     sor_neighbors: int = param(20, at_least(1))
     sor_std_ratio: float = param(2.0, positive)
     normal_radius_m: float = param(0.006, positive)
+    # a fused point stays when this share of the keyframes that see it hold it in their mask
+    # (scanbot/perception/consensus.py); null: 0.6 with segmentation.method: depth, whose masks can
+    # let a neighbour in, and off for colour and truth
+    mask_consensus: float | None = param(None, within(0, 1))

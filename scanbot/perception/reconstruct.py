@@ -23,6 +23,7 @@ from scanbot.geometry.camera import Intrinsics
 from scanbot.geometry.se3 import project_to_so3, transform_points
 from scanbot.kinematics import ur5
 from scanbot.lazy import lazy_module
+from scanbot.perception.consensus import KeyframeMask, consensus_keep
 from scanbot.perception.depth_segment import segment_by_depth
 from scanbot.perception.icp import trimmed_icp
 from scanbot.perception.segment import segment_object
@@ -56,6 +57,8 @@ class Reconstruction:
     normals_base: np.ndarray  # (N, 3), outward
     steps: list[FrameStep]
     skipped: list[str]
+    # reconstruction.mask_consensus as applied: {"share", "removed_points"}; None when off
+    consensus: dict | None = None
 
     def to_point_cloud(self) -> o3d.geometry.PointCloud:
         pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(self.points_base))
@@ -157,6 +160,7 @@ def reconstruct(
     model: o3d.geometry.PointCloud | None = None
     steps: list[FrameStep] = []
     skipped: list[str] = []
+    depths: dict[int, np.ndarray] = {}  # the keyframes' depth, for the masks' consensus
     for frame in frames:
         t0 = time.perf_counter()
         if segmented is None:
@@ -211,6 +215,7 @@ def reconstruct(
             refined_points_base=transform_points(correction, raw),
         )
         steps.append(step)
+        depths[frame.index] = frame.depth_m
         if on_step is not None:
             on_step(step, np.asarray(model.points))
     if model is None:
@@ -225,6 +230,13 @@ def reconstruct(
         for step in steps:
             step.T_base_cam_refined = G @ step.T_base_cam_refined
             step.refined_points_base = transform_points(G, step.refined_points_base)
+    share, consensus = mask_consensus_share(spec, segmentation), None
+    if share is not None and len(steps) > 1:
+        keys = [KeyframeMask(s.T_base_cam_refined, depths[s.index], s.segmented_mask) for s in steps]
+        keep = consensus_keep(np.asarray(model.points), keys, intr, share)
+        if keep.any():
+            model = model.select_by_index(np.flatnonzero(keep))
+        consensus = {"share": share, "removed_points": int((~keep).sum()) if keep.any() else 0}
     carried = np.asarray(model.normals).copy()
     model.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=spec.normal_radius_m, max_nn=30))
     normals = np.asarray(model.normals)
@@ -232,7 +244,14 @@ def reconstruct(
     normals[flip] *= -1
     if steps:
         steps[-1].time_s += time.perf_counter() - t0
-    return Reconstruction(np.asarray(model.points).copy(), normals.copy(), steps, skipped)
+    return Reconstruction(np.asarray(model.points).copy(), normals.copy(), steps, skipped, consensus)
+
+
+def mask_consensus_share(spec: ReconstructionSpec, segmentation: SegmentationSpec) -> float | None:
+    """reconstruction.mask_consensus as it applies (None: off)."""
+    if spec.mask_consensus is not None:
+        return spec.mask_consensus
+    return 0.6 if segmentation.method == "depth" else None
 
 
 def _mean_anchor(steps: list[FrameStep], centre_base: np.ndarray) -> np.ndarray:

@@ -157,6 +157,7 @@ def reconstruction_report(
                 for s in rec.steps
             ],  # fmt: skip
             "skipped": rec.skipped,
+            "mask_consensus": rec.consensus,
         }
     mesh = load_mesh(get_model(scan.target["model"], scan.models_dir))
     T_base_obj = scan.T_base_obj_gt
@@ -202,4 +203,5 @@ def reconstruction_report(
         "T_tool_cam_used": T_tool_cam.tolist(),
         "per_frame": per_frame,
         "skipped": rec.skipped,
+        "mask_consensus": rec.consensus,
     }

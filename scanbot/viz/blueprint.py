@@ -40,7 +40,7 @@ def _camera_views(overlays: list[str]) -> list:
         ),
         rrb.Spatial2DView(name="depth", origin=f"/{IMAGE}", contents=["+ $origin/depth"]),
         rrb.Spatial2DView(
-            name="masks (truth, colour segmentation)",
+            name="masks (truth, segmentation)",
             origin=f"/{IMAGE}",
             contents=["+ $origin/rgb", "+ $origin/mask", "+ $origin/segmentation"],
         ),

@@ -231,7 +231,8 @@ class RerunLog:
             self.log(f"{IMAGE}/mask", rr.SegmentationImage(ids, opacity=0.5, draw_order=-10.0))
 
     def log_segmentation(self, index: int, mask: np.ndarray | None) -> None:
-        """The colour segmentation an estimator consumed for frame ``index`` (None: empty)."""
+        """The segmentation (segmentation.method) an estimator consumed for frame ``index``, eroded
+        as the reconstruction fuses it (None: empty)."""
         self.at(index)
         if mask is None:
             self.log(f"{IMAGE}/segmentation", rr.Clear(recursive=False))

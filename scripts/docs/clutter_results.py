@@ -4,11 +4,13 @@
 
 Runs `scanbot compare` on the clutter scenes (each trial drops its distractors with its own
 seed, so the occlusion varies from trial to trial) and writes the results section of
-docs/clutter.md (between its BEGIN and END markers): per scene, the depth segmentation's target IoU and the target's occlusion, then every estimator's
-success rate single and multi view, per scene and by the target's occlusion. A trial's
-occlusion is 1 - visib_fract (BOP's share of the target's silhouette nothing hides): of the
-single-view keyframe for the single-view rows, the mean over the fused keyframes for the
-multi-view rows. Resumable: rerun the same command after an interruption.
+docs/clutter.md (between its BEGIN and END markers): per scene, the depth segmentation's
+target IoU and the target's occlusion, then every estimator's success rate single and multi view,
+per scene, against the targets on the trials that hide at most 30 % of the target, and by the
+target's occlusion. A trial's occlusion is 1 - visib_fract (BOP's share of the target's
+silhouette nothing hides): of the single-view keyframe for the single-view rows, the mean over
+the fused keyframes for the multi-view rows. Resumable: rerun the same command after an
+interruption.
 """
 
 from __future__ import annotations
@@ -74,6 +76,30 @@ def scene_table(per_scene: dict[str, list[dict]]) -> str:
     return "\n".join(lines)
 
 
+TARGET_OCCLUSION = 0.30  # the issue's targets hold on the trials that hide at most this much
+TARGETS = {"ppf": 0.90, "line2d": 0.80}  # multi-view success rates to reach
+
+
+def target_table(per_scene: dict[str, list[dict]]) -> str:
+    """Per scene, the multi-view success rates on the trials whose occlusion is at most
+    TARGET_OCCLUSION, against TARGETS, and the depth IoU target (median >= 0.85 over all trials)."""
+    head = "| scene | trials | target IoU median (>= 0.85) | " + " | ".join(
+        f"{e.upper()} multi (>= {100 * TARGETS[e]:.0f} %)" for e in TARGETS
+    )
+    lines = [head + " | PCA multi |", "|---" * (4 + len(TARGETS)) + "|"]
+    for name, trials in per_scene.items():
+        ok = [t for t in trials if not t["failed"]]
+        iou = float(np.median([t["segmentation"]["target_iou_median"] for t in ok]))
+        low = [t for t in ok if occlusion(t, "multi") <= TARGET_OCCLUSION]
+        cells = [f"{iou:.2f} {'met' if iou >= 0.85 else 'missed'}"]
+        for e, goal in TARGETS.items():
+            flags = [success(t, e, "multi") for t in low]
+            cells.append(f"{rate(flags)} {'met' if flags and np.mean(flags) >= goal else 'missed'}")
+        cells.append(rate([success(t, "pca", "multi") for t in low]))
+        lines.append(f"| {name} | {len(low)} of {len(trials)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def occlusion_table(trials: list[dict]) -> str:
     ok = [t for t in trials if not t["failed"]]
     names = [f"{100 * lo:.0f}-{min(100 * hi, 100):.0f} %" for lo, hi in BINS]
@@ -102,11 +128,13 @@ def main() -> None:
     wall = time.perf_counter() - t0
     per_scene = {s.name: trial_records(args.out, s.name) for s in scenarios}
     failed = sum(t["failed"] for trials in per_scene.values() for t in trials)
+    trial_s = sum(t["wall_s"] for trials in per_scene.values() for t in trials)
     pooled = [t for trials in per_scene.values() for t in trials]
     section = f"""Command: `python scripts/docs/clutter_results.py --trials {args.trials} --workers {args.workers}`
 Machine: {platform.machine()}, {os.cpu_count()} cores, no GPU (Mesa llvmpipe), Python {platform.python_version()}
-Date: {datetime.date.today().isoformat()}; wall time {wall / 60:.1f} min for {len(scenarios)} scenes x {args.trials} trials
-({failed} trials failed to run).
+Date: {datetime.date.today().isoformat()}; {len(scenarios)} scenes x {args.trials} trials, {trial_s / 60:.0f} min of
+trial time summed over {args.workers} workers ({wall / 60:.1f} min of wall time in this call, which
+reuses the trials already in its --out); {failed} trials failed to run.
 
 Every scene segments by depth (`segmentation.method: depth`). Each trial drops the distractors
 with its own seed, so the pile, and the share of the target it hides, differ from trial to
@@ -119,6 +147,10 @@ rule), as in [results.md](results.md).
 #### Per scene
 
 {scene_table(per_scene)}
+
+#### The targets, on the trials that hide at most {100 * TARGET_OCCLUSION:.0f} % of the target
+
+{target_table(per_scene)}
 
 #### By the target's occlusion, all scenes pooled
 

@@ -3,7 +3,7 @@ given tabs open, for docs/rerun.md; and what the viewer reports: each view's pro
 transform paths) and its warnings.
 
     python scripts/docs/rerun_screenshots.py out/default.rrd --out docs/rerun \\
-        --shot first:70 --shot ppf-fusion:100:ppf --shot masks:70:"masks (truth, colour segmentation)|log"
+        --shot first:70 --shot ppf-fusion:100:ppf --shot masks:70:"masks (truth, segmentation)|log"
 
 A shot is NAME:FRAME[:TAB|TAB...]: the tabs (view names of the stored layout) to bring to the
 front. Needs `apt-get install mesa-vulkan-drivers libvulkan1`. Writes NAME.png per shot and
