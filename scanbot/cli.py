@@ -173,6 +173,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"'{payload['scenario']}' (seed {payload['seed']}), object {payload['object']}: reconstruction of {rec['points']} points, "
         f"{quality}; single view = keyframe {payload['single_frame']}"
     )
+    seg = payload.get("segmentation") or {}
+    if seg.get("target_iou_median") is not None:
+        print(
+            f"segmentation ({seg['method']}): target IoU median {seg['target_iou_median']:.2f} over the "
+            f"keyframes, lowest {seg['target_iou_min']:.2f}"
+        )
     print(results_table(payload))
     print(f"-> {args.out / 'results.json'}")
     _say_recording(args.rerun)

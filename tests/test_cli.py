@@ -238,6 +238,10 @@ def test_run_end_to_end(tmp_path, capsys, monkeypatch):
                 assert key in entry
     assert results["estimators"]["ppf"]["multi"]["success"]
     assert "ppf       multi" in text and "line2d    multi" in text
+    seg = results["segmentation"]
+    assert (
+        f"segmentation (colour): target IoU median {seg['target_iou_median']:.2f} over the keyframes" in text
+    )
     line2d = results["estimators"]["line2d"]["multi"]
     # LINE-2D's multi view is its RANSAC fusion, computed once: the same entry as fusion.ransac
     assert {"frames", "views", "views_with_estimates", "templates"} <= set(line2d)
