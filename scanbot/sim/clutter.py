@@ -216,7 +216,6 @@ def settle(scenario: Scenario, T_base_target: np.ndarray) -> list[Distractor]:
         cos = np.einsum("bi,bi->b", data.xmat, before[1]) / 2 - 0.5  # (trace(Ra^T Rb) - 1) / 2
         turned_rad = np.arccos(np.clip(cos, -1.0, 1.0))
         moved_m = float((np.linalg.norm(data.xpos - before[0], axis=1) + turned_rad * reach_m).max())
-
         if moved_m <= SETTLED_M:
             break
     else:
