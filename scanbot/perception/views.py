@@ -67,13 +67,13 @@ class View:
 
     @property
     def mask(self) -> np.ndarray | None:
-        """The colour segmentation of the object (after erosion), or None when empty."""
+        """The segmentation of the object (segmentation.method, after erosion), or None when empty."""
         return self._segmented[0]
 
     def segmentation(self):
         """segment_and_backproject's result for this view (mask, T_base_cam, raw points, the
-        filtered open3d cloud, the mask before erosion), or None: what the reconstruction fuses for the frame. Shared:
-        copy the cloud before changing it."""
+        filtered open3d cloud, the mask before erosion), or None: what the reconstruction fuses
+        for the frame. Shared: copy the cloud before changing it."""
         return self._segmented[2]
 
     @cached_property

@@ -64,6 +64,12 @@ def target_vertices(scenario: Scenario, T_base_target: np.ndarray) -> np.ndarray
     return vertices @ T_base_target[:3, :3].T + T_base_target[:3, 3]
 
 
+def footprint_centre_xy(vertices_base: np.ndarray) -> np.ndarray:
+    """The centre (x, y) of a vertex set's bounding box in the table plane: where the
+    distractors gather and the bin stands."""
+    return (vertices_base[:, :2].min(axis=0) + vertices_base[:, :2].max(axis=0)) / 2
+
+
 def bin_walls(clutter: ClutterSpec, centre_xy: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     """The bin's four walls as boxes (centre, half sizes; base frame, metres) standing on the
     table around ``centre_xy`` (the target's bounding-box centre); none without a bin."""
@@ -85,7 +91,7 @@ def scenario_bin_walls(scenario: Scenario, T_base_target: np.ndarray) -> list[tu
     if scenario.clutter.bin_size_xy_m is None:
         return []
     placed = target_vertices(scenario, T_base_target)
-    return bin_walls(scenario.clutter, (placed[:, :2].min(axis=0) + placed[:, :2].max(axis=0)) / 2)
+    return bin_walls(scenario.clutter, footprint_centre_xy(placed))
 
 
 def check_bin(scenario: Scenario, T_base_target: np.ndarray) -> None:
@@ -110,9 +116,8 @@ def drop_poses(scenario: Scenario, T_base_target: np.ndarray) -> list[tuple[Mode
     rng = np.random.default_rng([scenario.seed, CLUTTER_STREAM])
     names = distractor_models(scenario)
     placed = target_vertices(scenario, T_base_target)
-    lo, hi = placed.min(axis=0), placed.max(axis=0)
-    centre = (lo[:2] + hi[:2]) / 2
-    circles = [(centre, _footprint_radius(placed), hi[2])]  # (xy centre, radius, top z)
+    centre = footprint_centre_xy(placed)
+    circles = [(centre, _footprint_radius(placed), placed[:, 2].max())]  # (xy centre, radius, top z)
     if c.bin_size_xy_m is None:  # the spots must lie on the table, or inside the bin
         half = np.asarray(scenario.table.size_xy_m) / 2
         area_lo = np.asarray(scenario.table.center_xy_m) - half

@@ -7,7 +7,7 @@ import numpy as np
 
 from scanbot.geometry.se3 import transform_points
 from scanbot.models import get_model, load_mesh
-from scanbot.sim.clutter import bin_walls
+from scanbot.sim.clutter import bin_walls, footprint_centre_xy
 from scanbot.sim.world import TABLE_THICKNESS_M
 from scanbot.viz.rerun_log import RerunLog
 
@@ -45,8 +45,7 @@ def log_scene(
         vertices = transform_points(
             np.asarray(target["T_base_obj_gt"]), load_mesh(get_model(target["model"], models_dir)).vertices
         )
-        centre_xy = (vertices[:, :2].min(axis=0) + vertices[:, :2].max(axis=0)) / 2
-        rlog.log_bin(bin_walls(clutter, centre_xy), clutter.bin_rgb)
+        rlog.log_bin(bin_walls(clutter, footprint_centre_xy(vertices)), clutter.bin_rgb)
 
 
 def scene_colours(scenario, count: int) -> list[tuple[float, float, float]]:
