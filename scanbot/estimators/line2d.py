@@ -111,14 +111,16 @@ class Line2DEstimator(Estimator):
             return Estimate([], time.perf_counter() - t0, reason, trace=trace)
         if spec.icp.enabled and view.cloud is not None:
             cloud = view.cloud
-            refined = select_and_polish(
+            refined, evidence = select_and_polish(
                 [T for T, _ in candidates], cloud.points_base, cloud.normals_base, self.model, spec.icp,
                 free_space=cloud.free_space,
             )  # fmt: skip
             # the similarities stay in rank order: the best fit after ICP gets the top one
             candidates = [(r.T_base_obj, s) for r, (_, s) in zip(refined, candidates, strict=False)]
             coarse = [r.T_base_obj_coarse for r in refined]
-            return Estimate(candidates, time.perf_counter() - t0, trace=trace, coarse=coarse)
+            return Estimate(
+                candidates, time.perf_counter() - t0, trace=trace, coarse=coarse, details=evidence
+            )
         return Estimate(candidates, time.perf_counter() - t0, trace=trace)
 
     def entry_extras(self) -> dict:

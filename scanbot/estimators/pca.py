@@ -169,7 +169,7 @@ class PCAEstimator(Estimator):
         }
         if not spec.icp.enabled:
             return Estimate([(T, 1.0) for T in coarse], details=details)
-        refined = select_and_polish(
+        refined, evidence = select_and_polish(
             coarse, cloud.points_base, cloud.normals_base, model, spec.icp, free_space=cloud.free_space
         )
         details.update(
@@ -178,6 +178,7 @@ class PCAEstimator(Estimator):
             icp_fitness=refined[0].fitness,
             icp_rmse_mm=refined[0].rmse_m * 1000,
             candidates_tried=len(refined),
+            **evidence,
         )
         return Estimate(
             [(r.T_base_obj, r.fitness) for r in refined],

@@ -368,7 +368,7 @@ class PPFEstimator(Estimator):
         if not spec.icp.enabled:  # scores: each cluster's share of all votes
             total = sum(v for _, v in clusters)
             return Estimate([(T, v / total) for T, v in best], details=details)
-        refined = select_and_polish(
+        refined, evidence = select_and_polish(
             [T for T, _ in best],
             cloud.points_base,
             cloud.normals_base,
@@ -380,6 +380,7 @@ class PPFEstimator(Estimator):
         details["free_space_violation"] = free_space_violation(cloud, refined[0].T_base_obj, model)
         details["icp_fitness"] = refined[0].fitness
         details["icp_rmse_mm"] = refined[0].rmse_m * 1000
+        details.update(evidence)
         return Estimate(
             [(r.T_base_obj, r.fitness) for r in refined],
             details=details,

@@ -26,6 +26,10 @@ _TREES: dict[int, tuple[ModelCloud, cKDTree]] = {}
 MAX_STEP_RAD = np.radians(10.0)
 NORMAL_WEIGHT_M = 0.02  # a normal 60 degrees off counts like 2 cm of distance
 RESEED_MIN_GAIN = 0.005  # fitness a near-symmetric turn must gain over the winner (the carton's: 0.019)
+# a rival scoring within this of the chosen pose leaves the choice ambiguous: the least gain the
+# reseeding counts as evidence (the junction box's hidden-hub turn: 0.0008 below; its quarter turn
+# on an empty table, hub in view: 0.01)
+AMBIGUOUS_MARGIN = RESEED_MIN_GAIN
 DISTINCT_DEG = 5.0  # turned candidates closer than this (and DISTINCT_FRACTION) are one pose
 DISTINCT_FRACTION = 0.02
 # The model's 6D tree: ICP's queries of a wrong candidate lie ~15 mm off the surface in 6D (its
@@ -163,7 +167,7 @@ def select_and_polish(
     *,
     good_fitness: float | None = None,
     free_space: FreeSpace | None = None,
-) -> list[Refined]:
+) -> Selection:
     """Refine each candidate with a quick coarse-to-fine ICP on ``icp.quick_points`` points, rank
     them by fitness less (with ``free_space``, the cloud's depth images) the share of their seen
     side the images saw through, then by residual, and polish the winner with a fine ICP on up
@@ -171,7 +175,8 @@ def select_and_polish(
     point (1.000) but 1 % of it is seen through; the right pose fits 0.998 and 0.01 %. With
     ``good_fitness``, stop trying candidates once one fits that well. A model with
     near-symmetries (nearly equal principal axes) has the winner tried again turned by each of
-    them. Returns the refined candidates, best first."""
+    them. Returns the refined candidates, best first, and the evidence of every pose it judged
+    (``Selection.evidence``)."""
     d = model.info.diameter_m
     common = {"inlier_ratio": icp.inlier_ratio, "max_normal_angle_deg": icp.max_normal_angle_deg}
 
@@ -220,8 +225,11 @@ def select_and_polish(
         quick.append(Refined(*quick_icp(T), T))
         if good_fitness is not None and quick[-1].fitness >= good_fitness:
             break
-    quick.sort(key=rank)
+    order = sorted(range(len(quick)), key=lambda i: rank(quick[i]))  # stable: as quick.sort(key=rank)
+    judged = [("quick", f"candidate {i + 1}", quick[i]) for i in order]
+    quick = [quick[i] for i in order]
     best = Refined(*fine_icp(quick[0].T_base_obj), quick[0].T_base_obj_coarse)
+    judged.append(("fine", f"candidate {order[0] + 1}", best))
     near = model_near_symmetries(model, icp.reseed_ratio_threshold)
     if near:
         # a box with nearly equal sides fits nearly as well turned a quarter, and ICP does not
@@ -234,6 +242,7 @@ def select_and_polish(
         )
         distinct = distinct_poses([r.T_base_obj for r in turned], model)
         polished = [Refined(*fine_icp(turned[i].T_base_obj), start, True) for i in distinct]
+        judged += [("fine", f"candidate {order[0] + 1} turned", r) for r in polished]
         better = min(polished, key=rank)
         # a fitness tie is no evidence (the junction box's square shell fits turned a quarter as
         # well, 1.000 both ways): without depth images to break it, a turn wins only by fitting
@@ -244,7 +253,68 @@ def select_and_polish(
             else (better.fitness >= best.fitness + RESEED_MIN_GAIN)
         ):
             best = better
-    return [best, *quick[1:]]
+    score = {id(r): r.fitness - violation(r) for _, _, r in judged}
+    seen = {id(r): violation(r) if free_space is not None else None for _, _, r in judged}
+    return Selection([best, *quick[1:]], evidence_report(judged, best, score, seen, model))
+
+
+class Selection(NamedTuple):
+    """select_and_polish's answer: the refined candidates (best first) and the evidence of every
+    pose it judged (evidence_report)."""
+
+    refined: list[Refined]
+    evidence: dict
+
+
+def evidence_report(
+    judged: list[tuple[str, str, Refined]],
+    chosen: Refined,
+    score: dict[int, float],
+    seen_through: dict[int, float | None],
+    model: ModelCloud,
+) -> dict:
+    """Each judged pose's evidence (the ICP stage that judged it, the candidate it came from,
+    fitness, residual, the share of its seen side the images saw through, the score it was
+    ranked by, and how far it lies from the chosen pose modulo the declared symmetries), and
+    whether the choice was ``ambiguous``: a pose distinct from the chosen one (DISTINCT_DEG,
+    DISTINCT_FRACTION) scored within AMBIGUOUS_MARGIN of it, at the chosen pose's ICP stage or at
+    the quick one (``rival`` is the best such pose). So close a ranking tells a pose from its
+    near-symmetric turn by chance: the views do not show what separates them (a junction box's
+    hub hidden by its neighbours)."""
+    symmetries = np.asarray(model.info.symmetries(), float)
+    reach_m = DISTINCT_FRACTION * model.info.diameter_m
+
+    def apart(r: Refined, ref: Refined) -> tuple[float, float]:
+        """(rotation deg, translation m) from ref's nearest symmetric copy to r."""
+        copies = ref.T_base_obj[None] @ symmetries
+        rot = rotation_distances(r.T_base_obj[:3, :3], copies[:, :3, :3])
+        k = int(np.argmin(rot))
+        return float(np.degrees(rot[k])), float(np.linalg.norm(r.T_base_obj[:3, 3] - copies[k, :3, 3]))
+
+    quick_chosen = next(r for stage, _, r in judged if stage == "quick")
+    hypotheses, rival = [], None
+    for stage, source, r in judged:
+        rot_deg, offset_m = apart(r, chosen)
+        h = {
+            "stage": stage,
+            "from": source,
+            "T_base_obj": r.T_base_obj.tolist(),
+            "chosen": r is chosen,
+            "fitness": r.fitness,
+            "rmse_mm": r.rmse_m * 1000 if np.isfinite(r.rmse_m) else None,  # None: no ICP step
+            "seen_through": seen_through[id(r)],
+            "score": score[id(r)],
+            "rotation_to_chosen_deg": rot_deg,
+            "translation_to_chosen_mm": offset_m * 1000,
+        }
+        hypotheses.append(h)
+        reference = chosen if stage == "fine" else quick_chosen
+        rot_deg, offset_m = apart(r, reference)
+        distinct = rot_deg > DISTINCT_DEG or offset_m > reach_m
+        tied = h["score"] > score[id(reference)] - AMBIGUOUS_MARGIN
+        if distinct and tied and (rival is None or h["score"] > rival["score"]):
+            rival = h
+    return {"hypotheses": hypotheses, "ambiguous": rival is not None, "rival": rival}
 
 
 def distinct_poses(poses: list[np.ndarray], model: ModelCloud) -> list[int]:

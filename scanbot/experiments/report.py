@@ -89,6 +89,8 @@ def table_markdown(rows: list[dict]) -> str:
             ("success_rate", "success rate (MSSD < 0.1 d)", ".2f"),
             ("ar_mssd", "AR_MSSD (BOP, 0.05-0.5 d)", ".2f"),
             ("ar_mspd", "AR_MSPD (BOP, 5-50 px x w/640)", ".2f"),
+            ("ambiguous_rate", "flagged ambiguous (share of estimates)", ".2f"),
+            ("failures_ambiguous", "failures flagged ambiguous (share)", ".2f"),
             ("time_s_median", "run time median (s)", ".3f"),
             ("coarse_rot_err_deg_median", "before ICP: rotation error median (deg)", ".2f"),
             ("coarse_trans_err_mm_median", "before ICP: translation error median (mm)", ".2f"),

@@ -130,8 +130,15 @@ def flatten(modes: dict) -> dict:
                     "converged_after_frames": (e.get("details") or {}).get("converged_after_frames"),
                 }
         else:
-            flat[mode] = {k: entry.get(k) for k in ENTRY_KEYS}
+            # whether another pose fitted the views as well (scanbot.estimators.refine.evidence_report)
+            flat[mode] = {**{k: entry.get(k) for k in ENTRY_KEYS}, "ambiguous": _ambiguous(entry)}
     return flat
+
+
+def _ambiguous(entry: dict) -> bool | None:
+    """The entry's ambiguity flag; None where its estimator ranks no ICP hypotheses."""
+    flag = (entry.get("details") or {}).get("ambiguous")
+    return None if flag is None else bool(flag)
 
 
 def _task_id(task: dict) -> dict:

@@ -69,6 +69,7 @@ def summarize(results: list[dict]) -> list[dict]:
                 ar_mspd=ar_mspd([e.get("mspd_px") for e in entries], widths[label])
                 if label in widths
                 else None,
+                **ambiguity(ok),
                 time_s_median=float(np.median([e["time_s"] for e in ok])),
                 converged_after_frames_median=_median_or_none([e.get("converged_after_frames") for e in ok]),
                 coarse_rot_err_deg_median=_median_or_none(
@@ -84,6 +85,18 @@ def summarize(results: list[dict]) -> list[dict]:
             )
         rows.append(row)
     return rows
+
+
+def ambiguity(entries: list[dict]) -> dict:
+    """The share of the estimates whose ranking was a tie between distinct poses
+    (``ambiguous_rate``), and of the failed ones (``failures_ambiguous``): how many failures
+    the estimator could have warned of. None where no estimate carries the flag (or none failed)."""
+    flagged = [e for e in entries if e.get("ambiguous") is not None]
+    failed = [e for e in flagged if e.get("success") is False]
+    return {
+        "ambiguous_rate": float(np.mean([e["ambiguous"] for e in flagged])) if flagged else None,
+        "failures_ambiguous": float(np.mean([e["ambiguous"] for e in failed])) if failed else None,
+    }
 
 
 def _median_or_none(values: list) -> float | None:

@@ -139,9 +139,37 @@ def results_table(payload: dict) -> str:
                 f"{_number(coarse.get('rot_err_deg'), 11)}{_number(coarse.get('trans_err_mm'), 10)}"
             )
     legend = TABLE_LEGEND
+    doubts = ambiguity_lines(payload)
+    if doubts:
+        rows += ["", *doubts]
     if not payload.get("ground_truth", True):
         legend += "\n" + NO_TRUTH
     return "\n".join([*rows, "", legend])
+
+
+def ambiguity_lines(payload: dict) -> list[str]:
+    """A line for each single or multi estimate whose ranking tied with a distinct pose
+    (scanbot.estimators.refine.evidence_report): the views did not show what tells the two apart."""
+    lines = []
+    for name, modes in payload["estimators"].items():
+        for mode in ("single", "multi"):
+            details = (modes.get(mode) or {}).get("details") or {}
+            rival = details.get("rival")
+            if not details.get("ambiguous") or rival is None:
+                continue
+            # the rival tied with the best of its own ICP stage (the quick one ranks first of its)
+            chosen = next(
+                h
+                for h in details["hypotheses"]
+                if (h["chosen"] if rival["stage"] == "fine" else h["stage"] == "quick")
+            )
+            lines.append(
+                f"{name} {mode}: ambiguous: a pose {rival['rotation_to_chosen_deg']:.1f} deg / "
+                f"{rival['translation_to_chosen_mm']:.1f} mm away explains the views nearly as well (score "
+                f"{rival['score']:.3f}, the chosen {chosen['score']:.3f}, {rival['stage']} ICP); too close to call. Views of "
+                "the part that tells them apart would settle it."
+            )
+    return lines
 
 
 def _number(value: float | None, width: int, digits: int = 3) -> str:

@@ -141,7 +141,7 @@ def run_blueprint(
             "- /world/estimates/**",
             "- /world/labels/**",
             f"- /{IMAGE}/overlay/**",  # the image's 2D boxes and outlines, tiny in the frustum
-            *[f"+ /world/estimates/{n}/multi/**" for n in estimators],
+            *[f"+ /world/estimates/{n}/{part}/**" for n in estimators for part in ("multi", "multi_rival")],
             "+ /world/labels/scene/**",
         ],
     )

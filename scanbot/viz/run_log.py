@@ -20,6 +20,7 @@ import numpy as np
 from scanbot.evaluation.metrics import pose_errors
 from scanbot.geometry.se3 import inv_T
 from scanbot.viz.framing import Framing, place_labels
+from scanbot.viz.hypotheses_log import RIVAL_TEXT, hypotheses_markdown, log_rival
 from scanbot.viz.outline import EdgeModel, outline_px
 from scanbot.viz.rerun_log import BASE_FRAME, IMAGE, RerunLog, rr, transform
 
@@ -189,7 +190,7 @@ def _modes(entries: dict) -> dict:
 def _log_final(rlog: RerunLog, name: str, entries: dict, mesh, framing: Framing, last_frame: int) -> list:
     """One estimator's final estimates: each model green or red, a log line each, and a label in
     its tab for each failure (at the failed pose, raised clear of the other labels; the numbers
-    of all are in the tab's table). Returns the labels placed, (anchor, text)."""
+    of all are in the tab's table) and for each ambiguous estimate's rival (amber). Returns the labels placed, (anchor, text)."""
     failed = []
     for mode, e in _modes(entries).items():
         path = f"world/estimates/{name}/{mode}"
@@ -214,6 +215,10 @@ def _log_final(rlog: RerunLog, name: str, entries: dict, mesh, framing: Framing,
             ),  # fmt: skip
             static=True,
         )
+        rival = log_rival(rlog, name, mode, e, mesh, last_frame)
+        if rival is not None:
+            text = f"{mode} rival: as good, {e['details']['rival']['rotation_to_chosen_deg']:.0f} deg away"
+            failed.append((f"{mode}_rival", text, _centre(rival, mesh), RIVAL_TEXT))
         if e["success"] is None:
             rlog.text(f"{name} {mode}: an estimate (no ground truth to judge it)", frame=last_frame)
             continue
@@ -224,12 +229,12 @@ def _log_final(rlog: RerunLog, name: str, entries: dict, mesh, framing: Framing,
                   level="INFO" if ok else "WARN", frame=last_frame)  # fmt: skip
         if not ok:
             text = f"{mode} FAIL {e['rot_err_deg']:.1f} deg {e['trans_err_mm']:.1f} mm"
-            failed.append((mode, text, _centre(T, mesh)))
-    texts = [t for _, t, _ in failed]
-    spots = place_labels(framing.object_eye, [c for _, _, c in failed], texts)
-    for (mode, text, _), spot in zip(failed, spots, strict=True):
+            failed.append((mode, text, _centre(T, mesh), FAILURE_TEXT))
+    texts = [t for _, t, _, _ in failed]
+    spots = place_labels(framing.object_eye, [c for _, _, c, _ in failed], texts)
+    for (mode, text, _, text_color), spot in zip(failed, spots, strict=True):
         rlog.log(f"world/labels/{name}/{mode}", rr.CoordinateFrame(BASE_FRAME),
-                 rr.Points3D([spot], labels=[text], colors=[FAILURE_TEXT], radii=0.001), static=True)  # fmt: skip
+                 rr.Points3D([spot], labels=[text], colors=[text_color], radii=0.001), static=True)  # fmt: skip
     return list(zip(spots, texts, strict=True))
 
 
@@ -313,8 +318,11 @@ def estimates_markdown(name: str, entries: dict, diameter_m: float) -> str:
         f"{good} of {len(modes)} estimates succeed" if judged else f"{len(modes)} estimates, no ground truth"
     )
     return (
-        f"### {name}: {verdict}\n\n" + "\n".join(rows) + "\n\n"
-        f"Success: MSSD < {100 * diameter_m:.1f} mm (0.1 x the diameter). In 3D: each estimate's "
+        f"### {name}: {verdict}\n\n"
+        + "\n".join(rows)
+        + "\n\n"
+        + hypotheses_markdown(entries.get("multi") or {})
+        + f"Success: MSSD < {100 * diameter_m:.1f} mm (0.1 x the diameter). In 3D: each estimate's "
         "model, green when it succeeds, red (and labelled) when not, over the truth; this frame's "
         f"candidates as points (the best {TOP_CANDIDATES} labelled with their scores) and its best "
         "estimate as axes; RANSAC's votes (green inliers, red outliers) and the particles.\n"

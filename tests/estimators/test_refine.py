@@ -174,6 +174,6 @@ def test_a_box_started_a_quarter_turn_off_is_turned_right_by_its_near_symmetries
     quarter = make_T(rpy_to_R([0.0, 0.0, np.pi / 2]), np.zeros(3))
     start = T_TRUE @ quarter @ make_T(np.eye(3), np.array([0.001, -0.001, 0.0]))
     assert errors(start, T_TRUE, info).rot_err_deg > 85  # no declared symmetry maps it home
-    best = select_and_polish([start], obs.points_base, obs.normals_base, model, ICP)[0]
+    best = select_and_polish([start], obs.points_base, obs.normals_base, model, ICP).refined[0]
     err = errors(best.T_base_obj, T_TRUE, info)
     assert best.turned and err.rot_err_deg < 0.5 and err.trans_err_mm < 0.5, err

@@ -167,7 +167,7 @@ def test_free_space_decides_between_equally_fitting_candidates():
             ranked = select_and_polish(
                 order, obs.points_base, obs.normals_base, model, IcpSpec(), free_space=MarkedFreeSpace(bad)
             )
-            assert np.allclose(ranked[0].T_base_obj[:3, :3], good[:3, :3], atol=0.01)
+            assert np.allclose(ranked.refined[0].T_base_obj[:3, :3], good[:3, :3], atol=0.01)
 
 
 def test_distinct_poses_are_counted_modulo_the_declared_symmetries():
@@ -200,3 +200,60 @@ def test_ppf_ranks_with_the_clouds_free_space_and_reports_the_winners_share():
     assert est.details["free_space_violation"] == 0.025
     # every refined candidate was asked while ranking, and the winner once more for the report
     assert len(asked) >= 2 and any(np.array_equal(T, est.best) for T in asked)
+
+
+def quarter_turned_junction_box(model):
+    """T_base_obj of the junction box turned a quarter about its vertical axis so that its square
+    shell lies where the true one does (only its hub moves): ICP of the model onto itself."""
+    from scanbot.estimators.refine import refine_pose
+
+    c = model.points.mean(0)
+    turn = make_T(rpy_to_R(np.radians([0.0, 0.0, 90.0])), np.zeros(3))
+    start = make_T(turn[:3, :3], c - turn[:3, :3] @ c)
+    shell = model.points[:, 2] > model.points[:, 2].min() + 0.01  # the walls and the lid
+    T_obj_turned, _, _ = refine_pose(start, model.points[shell], model.normals[shell], model,
+                                     max_correspondence_m=(0.01, 0.003), iterations=40, max_points=4000,
+                                     inlier_ratio=0.8, max_normal_angle_deg=45.0)  # fmt: skip
+    return T_TRUE @ T_obj_turned
+
+
+def test_a_tie_between_distinct_poses_is_reported_ambiguous():
+    # the junction box with its hub hidden: the part of it both the true pose and the quarter
+    # turn explain fits both as well; the report names the turn as the rival (about 90 degrees
+    # away), unless free space contradicts one of them; seen whole, the hub decides
+    from scanbot.config import IcpSpec
+    from scanbot.estimators.refine import select_and_polish
+    from scanbot.geometry.se3 import transform_points
+    from tests.helpers import cloud
+
+    model = make_estimator("ppf", "pvc_junction_box").model
+    turned = quarter_turned_junction_box(model)
+    _, whole = posed_cloud("pvc_junction_box", T_TRUE)
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(transform_points(turned, model.points)).query(whole.points_base)
+    both = d < 0.001
+    hidden_hub = cloud(whole.points_base[both], whole.normals_base[both])
+    assert 0.5 < both.mean() < 0.97  # the hub (and what the turn moves) is left out
+
+    tied = select_and_polish(
+        [T_TRUE, turned], hidden_hub.points_base, hidden_hub.normals_base, model, IcpSpec()
+    )
+    report = tied.evidence
+    assert report["ambiguous"] and 85.0 < report["rival"]["rotation_to_chosen_deg"] < 95.0
+    assert [h["chosen"] for h in report["hypotheses"]].count(True) == 1
+    assert {h["stage"] for h in report["hypotheses"]} == {"quick", "fine"}
+
+    for bad in (turned, T_TRUE):
+        decided = select_and_polish([T_TRUE, turned], hidden_hub.points_base, hidden_hub.normals_base, model,
+                                    IcpSpec(), free_space=MarkedFreeSpace(bad))  # fmt: skip
+        assert not decided.evidence["ambiguous"]
+        hypotheses = decided.evidence["hypotheses"]
+        chosen = next(h for h in hypotheses if h["chosen"])
+        assert chosen["seen_through"] == 0.0 and chosen["score"] == chosen["fitness"]
+        # the contradicted pose fitted as well, and its evidence says what it lost by
+        assert any(h["seen_through"] == 0.2 and h["fitness"] >= chosen["fitness"] - 0.001 for h in hypotheses)
+
+    seen = select_and_polish([T_TRUE, turned], whole.points_base, whole.normals_base, model, IcpSpec())
+    assert not seen.evidence["ambiguous"]
+    assert errors(seen.refined[0].T_base_obj, T_TRUE, get_model("pvc_junction_box")).rot_err_deg < 0.5

@@ -217,3 +217,21 @@ def test_summary_deviation_is_symmetry_aware():
     ]
     (row,) = summarize(results)
     assert row["deviation_rotation"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_ambiguity_counts_flagged_estimates_and_flagged_failures():
+    from scanbot.experiments.statistics import ambiguity
+
+    entries = [
+        {"ambiguous": True, "success": False},
+        {"ambiguous": False, "success": False},
+        {"ambiguous": True, "success": True},
+        {"ambiguous": False, "success": True},
+        {"ambiguous": None, "success": False},  # an estimator that ranks no ICP hypotheses
+    ]
+    assert ambiguity(entries) == {"ambiguous_rate": 0.5, "failures_ambiguous": 0.5}
+    assert ambiguity(entries[2:4]) == {"ambiguous_rate": 0.5, "failures_ambiguous": None}
+    assert ambiguity([{"ambiguous": None, "success": True}]) == {
+        "ambiguous_rate": None,
+        "failures_ambiguous": None,
+    }
