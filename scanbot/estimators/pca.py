@@ -31,7 +31,8 @@ import numpy as np
 
 from scanbot.config import PCASpec
 from scanbot.estimators.base import Estimate, Estimator, register
-from scanbot.estimators.refine import distinct_poses, free_space_violation, icp_constraints, select_and_polish
+from scanbot.estimators.hypotheses import distinct_poses
+from scanbot.estimators.refine import free_space_violation, icp_constraints, select_and_polish
 from scanbot.geometry.se3 import inv_T, make_T
 from scanbot.geometry.symmetry import axis_exchanges, eigenvalue_ratios, principal_axes, tied_axes
 from scanbot.perception.views import ObjectCloud

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scanbot.estimators.refine import AMBIGUOUS_MARGIN
+from scanbot.estimators.hypotheses import AMBIGUOUS_MARGIN
 from scanbot.viz.outline import EdgeModel
 from scanbot.viz.rerun_log import BASE_FRAME, RerunLog, rr, transform
 

@@ -171,7 +171,7 @@ def test_free_space_decides_between_equally_fitting_candidates():
 
 
 def test_distinct_poses_are_counted_modulo_the_declared_symmetries():
-    from scanbot.estimators.refine import DISTINCT_DEG, distinct_poses
+    from scanbot.estimators.hypotheses import DISTINCT_DEG, distinct_poses
 
     info = get_model("pvc_tee")
     model = make_estimator("ppf", "pvc_tee").model
