@@ -22,6 +22,8 @@ from scanbot.estimators.hypotheses import (
     Selection,
     distinct_poses,
     evidence_report,
+    quick_tie_margin,
+    settle_ties,
 )
 from scanbot.geometry.se3 import inv_T, make_T, so3_exp
 from scanbot.geometry.symmetry import near_symmetries
@@ -243,9 +245,23 @@ def select_and_polish(
             else (better.fitness >= best.fitness + RESEED_MIN_GAIN)
         ):
             best = better
+    contests, accounted = {}, frozenset()
+    if free_space is not None:  # a tie between distinct poses: the surface they disagree on decides
+        best, contests, accounted = settle_ties(
+            best,
+            judged,
+            lambda r: r.fitness - violation(r),
+            lambda r: Refined(*fine_icp(r.T_base_obj), r.T_base_obj_coarse, r.turned),
+            free_space,
+            model,
+            quick_tie_margin(icp.quick_points),
+        )
     score = {id(r): r.fitness - violation(r) for _, _, r in judged}
     seen = {id(r): violation(r) if free_space is not None else None for _, _, r in judged}
-    return Selection([best, *quick[1:]], evidence_report(judged, best, score, seen, model))
+    report = evidence_report(
+        judged, best, score, seen, model, quick_tie_margin(icp.quick_points), contests, accounted
+    )
+    return Selection([best, *quick[1:]], report)
 
 
 def icp_constraints(points_base: np.ndarray, normals_base: np.ndarray) -> dict:

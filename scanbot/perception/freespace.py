@@ -56,9 +56,29 @@ class FreeSpace:
         measurement there, seen within 75 degrees of their normal) that lie more than MARGIN_M
         in front of the measured depth, over all images."""
         pick = np.linspace(0, len(points_obj) - 1, min(MODEL_SAMPLES, len(points_obj))).astype(int)
-        P, N = points_obj[pick], normals_obj[pick]
-        fx, fy, cx, cy = self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2]
         seen_through = counted = 0
+        for z, measured in self._measured(T_base_obj, points_obj[pick], normals_obj[pick]):
+            counted += len(z)
+            seen_through += int((z < measured - MARGIN_M).sum())
+        return seen_through / counted if counted else 0.0
+
+    def judge(
+        self, T_base_obj: np.ndarray, points_obj: np.ndarray, normals_obj: np.ndarray, margin_m: float
+    ) -> tuple[int, int]:
+        """(supported, seen through): over all images, the samples judged as ``violation``
+        judges them (every one given, none left out) whose measured depth lies within
+        ``margin_m`` of theirs, and those more than ``margin_m`` in front of it. The rest lie
+        behind something measured nearer (hidden: no evidence either way)."""
+        supported = seen_through = 0
+        for z, measured in self._measured(T_base_obj, points_obj, normals_obj):
+            supported += int((np.abs(z - measured) <= margin_m).sum())
+            seen_through += int((z < measured - margin_m).sum())
+        return supported, seen_through
+
+    def _measured(self, T_base_obj: np.ndarray, P: np.ndarray, N: np.ndarray):
+        """Per image, the depth (camera z, m) of each sample that faces the camera within 75
+        degrees, falls inside the image and has a measurement there, and that measurement."""
+        fx, fy, cx, cy = self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2]
         for depth, T_cam_base in zip(self.depth_near_m, self.T_cam_base, strict=True):
             T = T_cam_base @ T_base_obj
             p = P @ T[:3, :3].T + T[:3, 3]
@@ -71,9 +91,7 @@ class FreeSpace:
             measured = np.zeros(len(p), np.float32)
             measured[inside] = depth[v[inside], u[inside]]
             valid = inside & (measured > 0)
-            counted += int(valid.sum())
-            seen_through += int((valid & (p[:, 2] < measured - MARGIN_M)).sum())
-        return seen_through / counted if counted else 0.0
+            yield p[valid, 2], measured[valid]
 
     def visible(
         self, T_base_obj: np.ndarray, points_obj: np.ndarray, normals_obj: np.ndarray, cell_m: float
