@@ -72,8 +72,9 @@ def evidence_report(
     ranked by, and how far it lies from the chosen pose modulo the declared symmetries), and
     whether the choice was ``ambiguous``: a pose distinct from the chosen one (DISTINCT_DEG,
     DISTINCT_FRACTION) scored within AMBIGUOUS_MARGIN of it at the fine ICP stage, or within
-    ``quick_margin`` of the quick winner at the quick one (``rival`` is the best such pose), and no ``contests`` (settle_ties) decided
-    between them; a hypothesis that was contested carries its ``contest``. So close a ranking
+    ``quick_margin`` of the quick winner at the quick one (``rival`` is the best such pose),
+    and no contest (settle_ties: ``contests`` by id, the tied quick poses it ``accounted`` for)
+    decided between them; a contested hypothesis carries its ``contest``. So close a ranking
     tells a pose from its near-symmetric turn by chance, and a contest that decides nothing
     says the views do not show the surface that separates them (a hub hidden by neighbours)."""
     contests = contests or {}
@@ -158,14 +159,13 @@ def settle_ties(
     model: ModelCloud,
     quick_margin: float,
 ) -> tuple[Refined, dict[int, dict], frozenset[int]]:
-    """The pose among ``best`` and the distinct poses tied with it (AMBIGUOUS_MARGIN) that the
-    images support on the surface they disagree on (contest). The tied ones are the fine
-    poses within the margin of ``best`` and, polished first (``polish``: the fine ICP; appended
-    to ``judged``) unless a fine pose is one with them, the quick ones within ``quick_margin``
-    of the quick winner (quick_tie_margin). A pose wins a pair by
-    CONTEST_MIN_HITS; the one with the most wins less losses is chosen, ``best`` on a tie.
-    Returns the chosen pose, each contender's contest against it (by id) and the ids of the
-    tied quick poses, which it accounted for."""
+    """The pose among ``best`` and the distinct poses tied with it that the images support on
+    the surface they disagree on (contest). Tied: the fine poses within AMBIGUOUS_MARGIN of
+    ``best`` (by ``score``), and the quick ones within ``quick_margin`` of the quick winner,
+    polished first (``polish``: the fine ICP; appended to ``judged``) unless a fine pose is one
+    with them already. A pose wins a pair by CONTEST_MIN_HITS; the one with the most wins less
+    losses is chosen, ``best`` on a tie. Returns the chosen pose, each other contender's contest
+    against it (by id) and the ids of the tied quick poses, which it accounted for."""
     quick = [r for stage, _, r in judged if stage == "quick"]
     fine = [r for stage, _, r in judged if stage == "fine"]
     accounted = set()

@@ -148,8 +148,9 @@ def results_table(payload: dict) -> str:
 
 
 def ambiguity_lines(payload: dict) -> list[str]:
-    """A line for each single or multi estimate whose ranking tied with a distinct pose
-    (scanbot.estimators.refine.evidence_report): the views did not show what tells the two apart."""
+    """A line for each single or multi estimate whose ranking tied with a distinct pose that no
+    contest decided (scanbot.estimators.hypotheses): the views did not show what tells the two
+    apart."""
     lines = []
     for name, modes in payload["estimators"].items():
         for mode in ("single", "multi"):
@@ -166,8 +167,8 @@ def ambiguity_lines(payload: dict) -> list[str]:
             lines.append(
                 f"{name} {mode}: ambiguous: a pose {rival['rotation_to_chosen_deg']:.1f} deg / "
                 f"{rival['translation_to_chosen_mm']:.1f} mm away explains the views nearly as well (score "
-                f"{rival['score']:.3f}, the chosen {chosen['score']:.3f}, {rival['stage']} ICP); too close to call. Views of "
-                "the part that tells them apart would settle it."
+                f"{rival['score']:.3f}, the chosen {chosen['score']:.3f}, {rival['stage']} ICP), and the "
+                "depth images do not show the surface that tells them apart: views of it would settle it."
             )
     return lines
 

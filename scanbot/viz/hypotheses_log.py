@@ -56,21 +56,29 @@ def hypotheses_markdown(multi: dict) -> str:
     if "hypotheses" not in details:
         return ""
     rows = [
-        "| hypothesis | ICP | fitness | seen through | score | from the chosen (deg / mm) |",
-        "|---|---|---|---|---|---|",
+        "| hypothesis | ICP | fitness | seen through | score | from the chosen (deg / mm) | contest: its / chosen |",
+        "|---|---|---|---|---|---|---|",
     ]
     for h in details["hypotheses"]:
         mark = " **chosen**" if h["chosen"] else ""
+        c = h.get("contest")
+        contest = (
+            "" if c is None else f"{c['net']} / {c['chosen']['net']}{'' if c['decided'] else ' (undecided)'}"
+        )
         rows.append(
             f"| {h['from']}{mark} | {h['stage']} | {h['fitness']:.4f} | {_share(h['seen_through'])} | "
-            f"{h['score']:.4f} | {h['rotation_to_chosen_deg']:.1f} / {h['translation_to_chosen_mm']:.1f} |"
+            f"{h['score']:.4f} | {h['rotation_to_chosen_deg']:.1f} / {h['translation_to_chosen_mm']:.1f} | "
+            f"{contest} |"
         )
     verdict = (
-        f"**Ambiguous**: a distinct pose (amber in 3D) scored within {AMBIGUOUS_MARGIN} of the chosen one."
+        f"**Ambiguous**: a distinct pose (amber in 3D) scored within {AMBIGUOUS_MARGIN} of the chosen "
+        "one, and no contest decided between them."
         if details.get("ambiguous")
         else f"No distinct pose scored within {AMBIGUOUS_MARGIN} of the chosen one."
     )
     return (
         "Multi view: the hypotheses ICP judged (score: fitness less the share of the seen side "
-        "the depth images saw through).\n\n" + "\n".join(rows) + f"\n\n{verdict}\n\n"
+        "the depth images saw through; contest: for a pose tied with the chosen one, the depth "
+        "images' supported less seen-through hits on the surface each has and the other lacks)."
+        "\n\n" + "\n".join(rows) + f"\n\n{verdict}\n\n"
     )

@@ -25,6 +25,8 @@ def hypothesis(T, *, chosen, stage="fine", score=0.84, seen=0.0, rot=0.0, mm=0.0
 
 def entry(ambiguous: bool) -> dict:
     rival = hypothesis(T_RIVAL, chosen=False, score=0.8402, seen=0.0003, rot=90.0, mm=14.1)
+    rival["contest"] = {"points": 830, "supported": 3, "seen_through": 0, "net": 3, "decided": False,
+                        "chosen": {"points": 846, "supported": 0, "seen_through": 0, "net": 0}}  # fmt: skip
     details = {
         "hypotheses": [hypothesis(T_RIVAL, chosen=False, stage="quick", score=0.77, rot=90.0, mm=14.1),
                        hypothesis(T_CHOSEN, chosen=True, score=0.841), rival],
@@ -57,7 +59,8 @@ def test_the_hypotheses_table_and_the_printed_warning_name_the_tie():
     table = hypotheses_markdown(entry(True))
     rows = [line for line in table.splitlines() if line.startswith("| candidate")]
     assert len(rows) == 3 and sum("**chosen**" in r for r in rows) == 1
-    assert "| 0.8402 | 90.0 / 14.1 |" in rows[2] and "**Ambiguous**" in table
+    assert "| 0.8402 | 90.0 / 14.1 | 3 / 0 (undecided) |" in rows[2] and "**Ambiguous**" in table
+    assert rows[1].endswith("|  |")  # the chosen pose is contested by others, not against itself
     assert "**Ambiguous**" not in hypotheses_markdown(entry(False))
     assert hypotheses_markdown({"details": {"frames": [0]}}) == ""  # LINE-2D's RANSAC ranks no ICP poses
 
