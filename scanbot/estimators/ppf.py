@@ -26,7 +26,7 @@ import numpy as np
 
 from scanbot.config import PPFSpec
 from scanbot.estimators.base import Estimate, Estimator, ModelCloud, register
-from scanbot.estimators.refine import free_space_violation, icp_constraints, select_and_polish
+from scanbot.estimators.refine import free_space_violation, icp_constraints, select_and_polish, settles
 from scanbot.geometry.se3 import make_T, norms, project_to_so3, rotation_distances
 from scanbot.io import atomic_path, cache_dir, digest
 from scanbot.lazy import lazy_module
@@ -375,6 +375,7 @@ class PPFEstimator(Estimator):
             model,
             spec.icp,
             free_space=cloud.free_space,
+            settle=settles(cloud),
         )
         details["icp_constraints"] = icp_constraints(cloud.points_base, cloud.normals_base)
         details["free_space_violation"] = free_space_violation(cloud, refined[0].T_base_obj, model)

@@ -150,6 +150,15 @@ def model_near_symmetries(model: ModelCloud, threshold: float) -> list[np.ndarra
     return entry[1]
 
 
+def settles(cloud) -> bool:
+    """Whether an estimate on this object cloud settles ties by contest: on a fused cloud of
+    several views, not on one view's. The per-view estimates feed the fusion strategies, and
+    contesting them moved the particle filter's translation median on the profile by 17 %
+    (0.76 -> 0.89 mm over 20 trials) with no success gained; the fused views are where a
+    neighbour hides the surface from some cameras and not from others."""
+    return len(cloud.frames) > 1
+
+
 def select_and_polish(
     candidates: list[np.ndarray],
     points_base: np.ndarray,
@@ -159,6 +168,7 @@ def select_and_polish(
     *,
     good_fitness: float | None = None,
     free_space: FreeSpace | None = None,
+    settle: bool = False,
 ) -> Selection:
     """Refine each candidate with a quick coarse-to-fine ICP on ``icp.quick_points`` points, rank
     them by fitness less (with ``free_space``, the cloud's depth images) the share of their seen
@@ -167,8 +177,9 @@ def select_and_polish(
     point (1.000) but 1 % of it is seen through; the right pose fits 0.998 and 0.01 %. With
     ``good_fitness``, stop trying candidates once one fits that well. A model with
     near-symmetries (nearly equal principal axes) has the winner tried again turned by each of
-    them. Returns the refined candidates, best first, and the evidence of every pose it judged
-    (``Selection.evidence``)."""
+    them. With ``settle`` (and ``free_space``), a tie between distinct poses is contested on the
+    surface they disagree on (hypotheses.settle_ties). Returns the refined candidates, best
+    first, and the evidence of every pose it judged (``Selection.evidence``)."""
     d = model.info.diameter_m
     common = {"inlier_ratio": icp.inlier_ratio, "max_normal_angle_deg": icp.max_normal_angle_deg}
 
@@ -246,7 +257,7 @@ def select_and_polish(
         ):
             best = better
     contests, accounted = {}, frozenset()
-    if free_space is not None:  # a tie between distinct poses: the surface they disagree on decides
+    if settle and free_space is not None:  # a tie between distinct poses: the surface they disagree on
         best, contests, accounted = settle_ties(
             best,
             judged,
