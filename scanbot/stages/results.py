@@ -167,8 +167,8 @@ def ambiguity_lines(payload: dict) -> list[str]:
             lines.append(
                 f"{name} {mode}: ambiguous: a pose {rival['rotation_to_chosen_deg']:.1f} deg / "
                 f"{rival['translation_to_chosen_mm']:.1f} mm away explains the views nearly as well (score "
-                f"{rival['score']:.3f}, the chosen {chosen['score']:.3f}, {rival['stage']} ICP), and the "
-                "depth images do not show the surface that tells them apart: views of it would settle it."
+                f"{rival['score']:.3f}, the chosen {chosen['score']:.3f}, {rival['stage']} ICP), and no "
+                "contest of the surface they disagree on settled it (docs/estimators.md)."
             )
     return lines
 
