@@ -32,9 +32,8 @@ from scanbot.perception.freespace import FreeSpace
 _TREES: dict[int, tuple[ModelCloud, cKDTree]] = {}
 MAX_STEP_RAD = np.radians(10.0)
 NORMAL_WEIGHT_M = 0.02  # a normal 60 degrees off counts like 2 cm of distance
-RESEED_MIN_GAIN = (
-    AMBIGUOUS_MARGIN  # fitness a near-symmetric turn must gain over the winner (the carton's: 0.019)
-)
+# fitness a near-symmetric turn must gain over the winner (the carton's: 0.019)
+RESEED_MIN_GAIN = AMBIGUOUS_MARGIN
 # The model's 6D tree: ICP's queries of a wrong candidate lie ~15 mm off the surface in 6D (its
 # normals disagree), where a search visits many leaves; large leaves split at the sliding
 # midpoint answer the run's query mix a third faster than scipy's defaults (leafsize 16, median

@@ -130,7 +130,7 @@ def flatten(modes: dict) -> dict:
                     "converged_after_frames": (e.get("details") or {}).get("converged_after_frames"),
                 }
         else:
-            # whether another pose fitted the views as well (scanbot.estimators.refine.evidence_report)
+            # whether another pose fitted the views as well (scanbot.estimators.hypotheses.evidence_report)
             flat[mode] = {**{k: entry.get(k) for k in ENTRY_KEYS}, "ambiguous": _ambiguous(entry)}
     return flat
 

@@ -190,8 +190,9 @@ def _modes(entries: dict) -> dict:
 def _log_final(rlog: RerunLog, name: str, entries: dict, mesh, framing: Framing, last_frame: int) -> list:
     """One estimator's final estimates: each model green or red, a log line each, and a label in
     its tab for each failure (at the failed pose, raised clear of the other labels; the numbers
-    of all are in the tab's table) and for each ambiguous estimate's rival (amber). Returns the labels placed, (anchor, text)."""
-    failed = []
+    of all are in the tab's table) and for each ambiguous estimate's rival (amber). Returns the
+    labels placed, (anchor, text)."""
+    labelled = []
     for mode, e in _modes(entries).items():
         path = f"world/estimates/{name}/{mode}"
         if e["T_base_obj"] is None:
@@ -218,7 +219,7 @@ def _log_final(rlog: RerunLog, name: str, entries: dict, mesh, framing: Framing,
         rival = log_rival(rlog, name, mode, e, mesh, last_frame)
         if rival is not None:
             text = f"{mode} rival: as good, {e['details']['rival']['rotation_to_chosen_deg']:.0f} deg away"
-            failed.append((f"{mode}_rival", text, _centre(rival, mesh), RIVAL_TEXT))
+            labelled.append((f"{mode}_rival", text, _centre(rival, mesh), RIVAL_TEXT))
         if e["success"] is None:
             rlog.text(f"{name} {mode}: an estimate (no ground truth to judge it)", frame=last_frame)
             continue
@@ -229,10 +230,10 @@ def _log_final(rlog: RerunLog, name: str, entries: dict, mesh, framing: Framing,
                   level="INFO" if ok else "WARN", frame=last_frame)  # fmt: skip
         if not ok:
             text = f"{mode} FAIL {e['rot_err_deg']:.1f} deg {e['trans_err_mm']:.1f} mm"
-            failed.append((mode, text, _centre(T, mesh), FAILURE_TEXT))
-    texts = [t for _, t, _, _ in failed]
-    spots = place_labels(framing.object_eye, [c for _, _, c, _ in failed], texts)
-    for (mode, text, _, text_color), spot in zip(failed, spots, strict=True):
+            labelled.append((mode, text, _centre(T, mesh), FAILURE_TEXT))
+    texts = [t for _, t, _, _ in labelled]
+    spots = place_labels(framing.object_eye, [c for _, _, c, _ in labelled], texts)
+    for (mode, text, _, text_color), spot in zip(labelled, spots, strict=True):
         rlog.log(f"world/labels/{name}/{mode}", rr.CoordinateFrame(BASE_FRAME),
                  rr.Points3D([spot], labels=[text], colors=[text_color], radii=0.001), static=True)  # fmt: skip
     return list(zip(spots, texts, strict=True))
