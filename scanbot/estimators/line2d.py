@@ -21,7 +21,7 @@ import numpy as np
 from scanbot.config import Line2DSpec
 from scanbot.estimators.base import Estimate, Estimator, register
 from scanbot.estimators.line2d_library import CLASS_ID, TemplateLibrary, load_or_build_library
-from scanbot.estimators.refine import select_and_polish
+from scanbot.estimators.refine import select_on_cloud
 from scanbot.geometry.camera import Intrinsics
 from scanbot.geometry.se3 import make_T
 from scanbot.perception.views import View
@@ -111,10 +111,7 @@ class Line2DEstimator(Estimator):
             return Estimate([], time.perf_counter() - t0, reason, trace=trace)
         if spec.icp.enabled and view.cloud is not None:
             cloud = view.cloud
-            refined, evidence = select_and_polish(
-                [T for T, _ in candidates], cloud.points_base, cloud.normals_base, self.model, spec.icp,
-                free_space=cloud.free_space,
-            )  # fmt: skip
+            refined, evidence = select_on_cloud([T for T, _ in candidates], cloud, self.model, spec.icp)
             # the similarities stay in rank order: the best fit after ICP gets the top one
             candidates = [(r.T_base_obj, s) for r, (_, s) in zip(refined, candidates, strict=False)]
             coarse = [r.T_base_obj_coarse for r in refined]

@@ -32,7 +32,7 @@ import numpy as np
 from scanbot.config import PCASpec
 from scanbot.estimators.base import Estimate, Estimator, register
 from scanbot.estimators.hypotheses import distinct_poses
-from scanbot.estimators.refine import free_space_violation, icp_constraints, select_and_polish, settles
+from scanbot.estimators.refine import free_space_violation, icp_constraints, select_on_cloud
 from scanbot.geometry.se3 import inv_T, make_T
 from scanbot.geometry.symmetry import axis_exchanges, eigenvalue_ratios, principal_axes, tied_axes
 from scanbot.perception.views import ObjectCloud
@@ -170,15 +170,7 @@ class PCAEstimator(Estimator):
         }
         if not spec.icp.enabled:
             return Estimate([(T, 1.0) for T in coarse], details=details)
-        refined, evidence = select_and_polish(
-            coarse,
-            cloud.points_base,
-            cloud.normals_base,
-            model,
-            spec.icp,
-            free_space=cloud.free_space,
-            settle=settles(cloud),
-        )
+        refined, evidence = select_on_cloud(coarse, cloud, model, spec.icp)
         details.update(
             icp_constraints=icp_constraints(cloud.points_base, cloud.normals_base),
             free_space_violation=free_space_violation(cloud, refined[0].T_base_obj, model),

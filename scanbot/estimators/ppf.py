@@ -26,7 +26,7 @@ import numpy as np
 
 from scanbot.config import PPFSpec
 from scanbot.estimators.base import Estimate, Estimator, ModelCloud, register
-from scanbot.estimators.refine import free_space_violation, icp_constraints, select_and_polish, settles
+from scanbot.estimators.refine import free_space_violation, icp_constraints, select_on_cloud
 from scanbot.geometry.se3 import make_T, norms, project_to_so3, rotation_distances
 from scanbot.io import atomic_path, cache_dir, digest
 from scanbot.lazy import lazy_module
@@ -368,15 +368,7 @@ class PPFEstimator(Estimator):
         if not spec.icp.enabled:  # scores: each cluster's share of all votes
             total = sum(v for _, v in clusters)
             return Estimate([(T, v / total) for T, v in best], details=details)
-        refined, evidence = select_and_polish(
-            [T for T, _ in best],
-            cloud.points_base,
-            cloud.normals_base,
-            model,
-            spec.icp,
-            free_space=cloud.free_space,
-            settle=settles(cloud),
-        )
+        refined, evidence = select_on_cloud([T for T, _ in best], cloud, model, spec.icp)
         details["icp_constraints"] = icp_constraints(cloud.points_base, cloud.normals_base)
         details["free_space_violation"] = free_space_violation(cloud, refined[0].T_base_obj, model)
         details["icp_fitness"] = refined[0].fitness

@@ -149,13 +149,21 @@ def model_near_symmetries(model: ModelCloud, threshold: float) -> list[np.ndarra
     return entry[1]
 
 
-def settles(cloud) -> bool:
-    """Whether an estimate on this object cloud settles ties by contest: on a fused cloud of
-    several views, not on one view's. The per-view estimates feed the fusion strategies, and
-    contesting them moved the particle filter's translation median on the profile by 17 %
-    (0.76 -> 0.89 mm over 20 trials) with no success gained; the fused views are where a
-    neighbour hides the surface from some cameras and not from others."""
-    return len(cloud.frames) > 1
+def select_on_cloud(candidates: list[np.ndarray], cloud, model: ModelCloud, icp: IcpSpec) -> Selection:
+    """select_and_polish on an object cloud with its depth images, settling ties by contest on a
+    fused cloud of several views, not on one view's: the per-view estimates feed the fusion
+    strategies, and contesting them moved the particle filter's translation median on the
+    profile by 17 % (0.76 -> 0.89 mm over 20 trials) with no success gained; the fused views are
+    where a neighbour hides the surface from some cameras and not from others."""
+    return select_and_polish(
+        candidates,
+        cloud.points_base,
+        cloud.normals_base,
+        model,
+        icp,
+        free_space=cloud.free_space,
+        settle=len(cloud.frames) > 1,
+    )
 
 
 def select_and_polish(

@@ -39,6 +39,19 @@ def free_space(meshes) -> FreeSpace:
 TABLE = box((1.0, 1.0, 0.04), (0.55, 0.0, -0.02))
 
 
+def settle_tie(free: FreeSpace, model, T_true, T_turned):
+    """The quarter turn ranked first, the truth tied with it (equal scores): (turned, truth, the
+    pose settle_ties chose, its contests)."""
+    turned, truth = (Refined(T, 0.99, 1e-4, T) for T in (T_turned, T_true))
+    judged = [
+        ("quick", "candidate 1", turned),
+        ("fine", "candidate 1", turned),
+        ("fine", "candidate 2", truth),
+    ]
+    chosen, contests, _ = settle_ties(turned, judged, lambda r: 0.99, None, free, model, 0.015)
+    return turned, truth, chosen, contests
+
+
 def test_the_surface_two_poses_disagree_on_decides_when_the_cameras_see_it(junction_box):
     _, model, posed, T_true, T_turned = junction_box
     seen = free_space([TABLE, posed])
@@ -50,13 +63,7 @@ def test_the_surface_two_poses_disagree_on_decides_when_the_cameras_see_it(junct
     )  # the turned hub where the table was seen
 
     # ranked first by a residual's chance, the turn loses the contest to the truth
-    turned, truth = (Refined(T, 0.99, 1e-4, T) for T in (T_turned, T_true))
-    judged = [
-        ("quick", "candidate 1", turned),
-        ("fine", "candidate 1", turned),
-        ("fine", "candidate 2", truth),
-    ]
-    chosen, contests, _ = settle_ties(turned, judged, lambda r: 0.99, None, seen, model, 0.015)
+    turned, truth, chosen, contests = settle_tie(seen, model, T_true, T_turned)
     assert chosen is truth and contests[id(turned)]["decided"]
 
 
@@ -71,13 +78,7 @@ def test_a_contest_over_hidden_surface_decides_nothing(junction_box):
     hidden = free_space([TABLE, posed, *walls])
     c = contest(hidden, model, T_true, T_turned)
     assert abs(c["a"]["net"] - c["b"]["net"]) < CONTEST_MIN_HITS
-    turned, truth = (Refined(T, 0.99, 1e-4, T) for T in (T_turned, T_true))
-    judged = [
-        ("quick", "candidate 1", turned),
-        ("fine", "candidate 1", turned),
-        ("fine", "candidate 2", truth),
-    ]
-    chosen, contests, _ = settle_ties(turned, judged, lambda r: 0.99, None, hidden, model, 0.015)
+    turned, truth, chosen, contests = settle_tie(hidden, model, T_true, T_turned)
     assert chosen is turned and not contests[id(truth)]["decided"]  # the first stays; still ambiguous
 
 
