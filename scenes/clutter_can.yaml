@@ -12,3 +12,7 @@ clutter:
   count: 6
   spread_m: 0.2
   clearance_m: -0.02
+estimators:
+  line2d:
+    # score the template features a neighbour in front hides as unknown (docs/line2d.md)
+    max_occluded_fraction: 0.3

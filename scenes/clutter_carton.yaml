@@ -12,3 +12,7 @@ clutter:
   count: 4
   spread_m: 0.08
   clearance_m: -0.1
+estimators:
+  line2d:
+    # score the template features a neighbour in front hides as unknown (docs/line2d.md)
+    max_occluded_fraction: 0.3

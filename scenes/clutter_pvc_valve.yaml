@@ -13,3 +13,7 @@ clutter:
   spread_m: 0.08
   clearance_m: -0.1
   bin_size_xy_m: [0.5, 0.4]
+estimators:
+  line2d:
+    # score the template features a neighbour in front hides as unknown (docs/line2d.md)
+    max_occluded_fraction: 0.3

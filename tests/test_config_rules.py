@@ -221,6 +221,7 @@ INVALID.update(
         "estimators.line2d.inplane_step_deg": [0.0, 400.0],
         "estimators.line2d.distances_m": [[], [0.0], [-0.4]],
         "estimators.line2d.similarity_threshold": [-1.0, 150.0],
+        "estimators.line2d.max_occluded_fraction": [-0.1, 1.0],
         "estimators.line2d.matches_per_frame": [0],
     }
 )

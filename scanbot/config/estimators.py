@@ -83,6 +83,9 @@ class Line2DSpec:
     inplane_step_deg: float = param(9.0, within(0, 360, open_lo=True))
     distances_m: tuple[float, ...] | None = param(None, nonempty, positive)
     similarity_threshold: float = param(80.0, within(0, 100))  # percent
+    # up to this share of a match's features, hidden by something in front, score at least half
+    # (estimators/line2d_occlusion.py); 0: OpenCV's score of what each matches
+    max_occluded_fraction: float = param(0.0, within(0, 1, open_hi=True))
     matches_per_frame: int = param(1, at_least(1))  # each frame's best match (the paper's)
     icp: IcpSpec = IcpSpec(enabled=False, coarse_fractions=(0.1, 0.03))
 

@@ -21,6 +21,7 @@ import numpy as np
 from scanbot.config import Line2DSpec
 from scanbot.estimators.base import Estimate, Estimator, register
 from scanbot.estimators.line2d_library import CLASS_ID, TemplateLibrary, load_or_build_library
+from scanbot.estimators.line2d_occlusion import FrameImages, judge, matcher_floor, relocalised
 from scanbot.estimators.refine import select_on_cloud
 from scanbot.geometry.camera import Intrinsics
 from scanbot.geometry.se3 import make_T
@@ -48,35 +49,74 @@ class FrameMatch:
     y: int
     similarity: float
     T_cam_obj: np.ndarray
+    hidden_fraction: float = 0.0  # of the template's features, hidden by something in front and scored so
+
+
+def _surface_depth(lib: TemplateLibrary, t: int, x: int, y: int, depth_m: np.ndarray) -> float | None:
+    """The median depth under template ``t``'s mask at (x, y), or None where fewer than 10 of
+    its pixels have depth."""
+    mask = lib.masks[t]
+    h, w = mask.shape
+    region = depth_m[y : y + h, x : x + w]
+    sub = mask[: region.shape[0], : region.shape[1]]
+    valid = region[sub & (region > 0)]
+    return float(np.median(valid)) if valid.size >= 10 else None
+
+
+def _ranked(lib: TemplateLibrary, matches, quantized, depth_m, spec: Line2DSpec) -> list[tuple]:
+    """(similarity, template, x, y, surface depth or None, hidden fraction) of every match that
+    passes the threshold, its hidden features scored as line2d_occlusion.py says, best first;
+    ties in template, row, column order (OpenCV leaves their order undefined)."""
+    if not matches:
+        return []
+    t = np.array([m.template_id for m in matches])
+    x = np.array([m.x for m in matches])
+    y = np.array([m.y for m in matches])
+    raw = np.array([m.similarity for m in matches], float)
+    similarity, hidden = raw, np.zeros(len(t))
+    if spec.max_occluded_fraction > 0:
+        frame = FrameImages(depth_m, quantized, lib.detector.getT(0))
+        judged = judge(lib.occlusion, frame, t, x, y, raw, spec.max_occluded_fraction)
+        similarity, hidden = judged.similarity, judged.hidden_fraction
+    keep = similarity >= spec.similarity_threshold
+    out = []
+    for i in np.flatnonzero(keep):
+        ti, xi, yi = int(t[i]), int(x[i]), int(y[i])
+        if hidden[i] > 0:  # placed where its features fit best, on the surface the visible ones see
+            xi, yi, s, h, surface = relocalised(lib.occlusion, frame, ti, xi, yi, spec.max_occluded_fraction)
+            out.append((s, ti, xi, yi, surface, h))
+        else:
+            out.append((float(similarity[i]), ti, xi, yi, None, 0.0))
+    out.sort(key=lambda s: (-s[0], s[1], s[3], s[2]))
+    return out
 
 
 def match_frame(
     lib: TemplateLibrary, rgb: np.ndarray, depth_m: np.ndarray, intr: Intrinsics, spec: Line2DSpec
 ) -> list[FrameMatch]:
-    """The best matches of one frame (up to ``matches_per_frame``, distinct templates), with
-    poses in the camera frame; matches without depth under their mask are dropped."""
+    """The best matches of one frame (up to ``matches_per_frame``), features that something in
+    front hides scored as line2d_occlusion.py says, with poses in the camera frame; matches
+    without depth under their mask are dropped."""
     bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)  # the channels swapped, as rgb[..., ::-1], in 2 % of the time
-    matches, _ = lib.detector.match([bgr], spec.similarity_threshold, [CLASS_ID])
+    floor = matcher_floor(spec.similarity_threshold, spec.max_occluded_fraction)
+    matches, quantized = lib.detector.match([bgr], floor, [CLASS_ID])
     out: list[FrameMatch] = []
     K_inv = np.linalg.inv(intr.K)
-    for m in matches:
+    for similarity, t, x, y, seen_surface, hidden in _ranked(lib, matches, quantized[0], depth_m, spec):
         if len(out) >= spec.matches_per_frame:
             break
-        t = m.template_id
-        x, y = int(m.x), int(m.y)
-        mask = lib.masks[t]
-        h, w = mask.shape
-        region = depth_m[y : y + h, x : x + w]
-        sub = mask[: region.shape[0], : region.shape[1]]
-        valid = region[sub & (region > 0)]
-        if valid.size < 10:
+        # partly hidden: the median of what stays visible is not the whole surface's, the
+        # surface samples place it (line2d_occlusion.py)
+        surface = _surface_depth(lib, t, x, y, depth_m) if seen_surface is None else seen_surface
+        if surface is None:
             continue
-        z = float(np.median(valid)) + float(lib.anchor_depth_offset_m[t])  # the centre's depth
+        z = surface + float(lib.anchor_depth_offset_m[t])  # the centre's depth
         u, v = x + lib.anchor_px[t, 0], y + lib.anchor_px[t, 1]
         ray = K_inv @ np.array([u, v, 1.0])
         R = _ray_rotation(ray) @ lib.R_cam_obj[t]
         # the centre lies on the ray; the model origin is where the model frame puts it
-        out.append(FrameMatch(t, x, y, float(m.similarity), make_T(R, ray * z - R @ lib.anchor_obj)))
+        T_cam_obj = make_T(R, ray * z - R @ lib.anchor_obj)
+        out.append(FrameMatch(t, x, y, similarity, T_cam_obj, hidden))
     return out
 
 
@@ -103,7 +143,10 @@ class Line2DEstimator(Estimator):
             "boxes_xywh": [
                 [m.x, m.y, *(int(v) for v in self.library.boxes[m.template][2:])] for m in matches
             ],
-            "labels": [f"{m.similarity:.1f} %" for m in matches],
+            "labels": [
+                f"{m.similarity:.1f} %" + (f" ({m.hidden_fraction:.0%} hidden)" if m.hidden_fraction else "")
+                for m in matches
+            ],
         }
         candidates = [(view.T_base_cam @ m.T_cam_obj, m.similarity / 100.0) for m in matches]
         if not candidates:

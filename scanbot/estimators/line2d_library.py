@@ -5,7 +5,8 @@ configured distances; each view is turned in the image plane in steps (turning t
 principal point is exactly a turn of the camera about its optical axis). Every template stores
 its object rotation, distance, the pixel of the model's bounding-box centre (where the camera
 aims) relative to the template's box, the depth offset from the visible surface to that centre,
-and its mask.
+its mask, and its features and 32 surface pixels with their depths (line2d_occlusion.py's
+tables, to tell a feature something hides from one the image lacks).
 
 The library is cached on disk, keyed by the model file's hash, the camera and the sampling
 parameters; a stale or corrupt cache is rebuilt, never used.
@@ -27,6 +28,7 @@ import trimesh
 from tqdm import tqdm
 
 from scanbot.config import Line2DSpec
+from scanbot.estimators.line2d_occlusion import OcclusionTables, template_row
 from scanbot.geometry.camera import Intrinsics, convert_camera_axes
 from scanbot.geometry.se3 import inv_T, look_at, quat_wxyz_from_R, rpy_to_R
 from scanbot.io import atomic_path, cache_dir, digest
@@ -36,7 +38,9 @@ from scanbot.sim.camera import RGBDRenderer
 from scanbot.sim.world import World
 
 CLASS_ID = "object"
-LIBRARY_FORMAT = "line2d/2"  # 2: templates aim at the bounding-box centre, not the model origin
+# 2: templates aim at the bounding-box centre, not the model origin; 3: features and surface
+# samples for the occlusion check
+LIBRARY_FORMAT = "line2d/3"
 
 
 def view_directions(subdivisions: int, min_elevation_deg: float) -> np.ndarray:
@@ -81,6 +85,7 @@ class TemplateLibrary:
     )  # (N,) that centre's depth minus the median depth of the visible surface
     boxes: np.ndarray  # (N, 4) x, y, w, h of the template in its source image
     masks: list[np.ndarray]  # (h, w) bool per template
+    occlusion: OcclusionTables  # features and surface samples with their depths
     anchor_obj: np.ndarray = field(default_factory=lambda: np.zeros(3))  # the centre in the model frame
     build_s: float = 0.0
     from_cache: bool = False
@@ -118,6 +123,7 @@ def build_library(
     renderer = RGBDRenderer(world)
     detector = cv2.linemod.getDefaultLINE()
     R_list, d_list, anchor_list, off_list, boxes, masks = [], [], [], [], [], []
+    rows = []  # for the occlusion tables
     angles = np.arange(0.0, 360.0, spec.inplane_step_deg)
     views = [(v, d) for d in distances for v in view_directions(spec.subdivisions, spec.min_elevation_deg)]
     centre = (intr.cx, intr.cy)
@@ -143,6 +149,9 @@ def build_library(
                     continue
                 x, y, w, h = (int(b) for b in box)
                 surface = depth_a[(mask_a > 0) & (depth_a > 0)]
+                features = detector.getTemplates(CLASS_ID, tid)[0].features
+                F = np.array([(f.x, f.y, f.label) for f in features], int).reshape(-1, 3)
+                rows.append(template_row(F, depth_a, mask_a > 0, (x, y, w, h)))
                 # image turned by a (counter-clockwise) = camera turned by -a about its optical axis
                 R_list.append(rpy_to_R(np.array([0.0, 0.0, -np.radians(a)])) @ R0)
                 d_list.append(d)
@@ -160,6 +169,7 @@ def build_library(
         np.array(off_list),
         np.array(boxes, dtype=int),
         masks,
+        OcclusionTables.stack(rows),
         anchor_obj=np.asarray(anchor, float),
         build_s=time.perf_counter() - t0,
     )
@@ -197,6 +207,7 @@ def _write(lib: TemplateLibrary, tmp: Path, key: str) -> None:
         boxes=lib.boxes,
         mask_bits=np.concatenate(packed) if packed else np.zeros(0, np.uint8),
         mask_lengths=np.array([len(p) for p in packed]),
+        **lib.occlusion.arrays(),
         build_s=lib.build_s,
     )
 
@@ -221,13 +232,14 @@ def _load(folder: Path, key: str) -> TemplateLibrary | None:
                 z["anchor_depth_offset_m"],
                 boxes,
                 masks,
+                OcclusionTables.from_arrays(z),
                 anchor_obj=z["anchor_obj"],
                 build_s=float(z["build_s"]),
                 from_cache=True,
             )
         with _working_directory(folder):
             lib.detector.readClasses([CLASS_ID], "templates_%s.yml.gz")
-        if lib.detector.numTemplates() != len(lib):
+        if lib.detector.numTemplates() != len(lib) or len(lib.occlusion) != len(lib):
             return None
         return lib
     except (OSError, ValueError, KeyError, cv2.error):

@@ -1,7 +1,9 @@
 """The accuracy check of a change made for speed or accuracy: two results pages of
-scripts/docs/reproduce_table2.py (before and after) side by side.
+scripts/docs/reproduce_table2.py (before and after) side by side, or two experiments'
+summary.csv (`scanbot compare`; e.g. of the estimator a change touches, on the same scenes).
 
     python scripts/check/compare_suites.py BEFORE.md AFTER.md [--tolerance 0.05]
+    python scripts/check/compare_suites.py BEFORE/summary.csv AFTER/summary.csv
 
 Per object, estimator and mode (single, multi, each fusion): success rate and median rotation and
 translation errors (against the truth), before and after. A row is flagged when its success rate
@@ -12,6 +14,8 @@ markdown table (for the commit message and docs/performance.md) and exits 1 when
 from __future__ import annotations
 
 import argparse
+import csv
+import io
 import re
 import sys
 from pathlib import Path
@@ -52,6 +56,25 @@ def parse(page: str) -> dict[tuple[str, str], Row]:
     return out
 
 
+def parse_summary(text: str) -> dict[tuple[str, str], Row]:
+    """The same rows from an experiment's summary.csv (keyed by its variant: the scenario's name,
+    with the sweep value where it sweeps)."""
+    out: dict[tuple[str, str], Row] = {}
+    for row in csv.DictReader(io.StringIO(text)):
+        name, mode = row["estimator"].upper(), row["mode"]
+        label = f"{name} + {mode.split(':', 1)[1]}" if mode.startswith("fusion:") else f"{name} {mode}"
+        values = (row["success_rate"], row["rot_err_deg_median"], row["trans_err_mm_median"])
+        if all(values):
+            out[(row["variant"], label)] = dict(
+                zip(("success", "rot_deg", "trans_mm"), map(float, values), strict=True)
+            )
+    return out
+
+
+def read(path: Path) -> dict[tuple[str, str], Row]:
+    return parse_summary(path.read_text()) if path.suffix == ".csv" else parse(path.read_text())
+
+
 TRUTH_ROWS = {
     "rotation error median (deg)": "rot_deg",
     "translation error median (mm)": "trans_mm",
@@ -76,7 +99,7 @@ def main() -> int:
     parser.add_argument("--tolerance", type=float, default=0.05, help="allowed relative rise of a median")
     parser.add_argument("--all", action="store_true", help="print every row, not only those that changed")
     args = parser.parse_args()
-    before, after = parse(args.before.read_text()), parse(args.after.read_text())
+    before, after = read(args.before), read(args.after)
     missing = sorted(set(before) ^ set(after))
     if missing:
         print(f"rows in only one page: {missing[:6]}{' ...' if len(missing) > 6 else ''}", file=sys.stderr)

@@ -96,14 +96,19 @@ def test_blank_frame_has_no_match():
     assert match_frame(lib, blank, np.zeros((240, 320), np.float32), INTR, SPEC) == []
 
 
-def rendered_view(info, T_base_cam):
-    """A view of the object from a template's direction, 3 cm farther and turned off the grid
-    (as in the pose-recovery test), with the camera placed at T_base_cam."""
+def off_grid_view(info):
+    """The object from a template's direction, 3 cm farther and turned off the grid (as in the
+    pose-recovery test): rgb, depth and T_obj_cam."""
     direction = view_directions(SPEC.subdivisions, SPEC.min_elevation_deg)[2]
     T_obj_cam = look_at(0.48 * direction, np.zeros(3)) @ make_T(
         rpy_to_R(np.radians([2.0, -1.5, 3.0])), np.zeros(3)
     )
-    rgb, depth = render(info, T_obj_cam)
+    return (*render(info, T_obj_cam), T_obj_cam)
+
+
+def rendered_view(info, T_base_cam):
+    """off_grid_view with the camera placed at T_base_cam."""
+    rgb, depth, T_obj_cam = off_grid_view(info)
     view = SimpleNamespace(rgb=rgb, depth_m=depth, intrinsics=INTR, T_base_cam=T_base_cam, cloud=None)
     return view, T_base_cam @ inv_T(T_obj_cam)
 
