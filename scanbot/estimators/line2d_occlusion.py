@@ -199,7 +199,7 @@ class Judged:
     surface_m: np.ndarray  # (M,) the matched surface's median depth, NaN without enough depth
     hidden: np.ndarray  # (M, F) bool
     hidden_fraction: np.ndarray  # (M,)
-    similarity: np.ndarray  # (M,) percent, over the visible features
+    similarity: np.ndarray  # (M,) percent: occluded_similarity where some are hidden, else OpenCV's
 
 
 def judge(
@@ -242,7 +242,7 @@ def judge(
 def relocalised(
     tables: OcclusionTables, frame: FrameImages, t: int, x: int, y: int, max_hidden: float
 ) -> tuple[int, int, float, float, float | None]:
-    """A partly hidden match moved to where its visible features score best, within T pixels:
+    """A partly hidden match moved to where it scores best (occluded_similarity), within T pixels:
     OpenCV placed it by all its features, and the hidden side pulls it toward the occluder's
     edge. (x, y, similarity, hidden fraction, surface depth or None where nothing is hidden
     there); the nearest of equal scores."""
@@ -250,8 +250,10 @@ def relocalised(
     dx, dy = (a.ravel() for a in np.meshgrid(d, d))
     n = len(dx)
     judged = judge(tables, frame, np.full(n, t), x + dx, y + dy, np.zeros(n), max_hidden)
-    F = np.repeat(tables.features[t][None], n, axis=0)
-    similarity = occluded_similarity(F, judged.hidden, x + dx, y + dy, frame)  # OpenCV's where none
+    similarity = judged.similarity  # scored where some are hidden; OpenCV's score elsewhere:
+    none = judged.hidden_fraction == 0
+    F = np.repeat(tables.features[t][None], int(none.sum()), axis=0)
+    similarity[none] = occluded_similarity(F, judged.hidden[none], (x + dx)[none], (y + dy)[none], frame)
     similarity = np.where(np.isfinite(judged.surface_m), similarity, -1.0)
     i = int(np.lexsort((dx, dy, dx**2 + dy**2, -similarity))[0])
     return (
