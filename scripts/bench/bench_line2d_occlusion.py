@@ -7,9 +7,8 @@ Each scene is scanned once into --work (reused on later runs). --frames frames s
 scan are matched by match_frame with the scenario's LINE-2D settings and
 max_occluded_fraction = --max-occluded (the check on, the matcher at a lower floor), and with
 max_occluded_fraction 0 (OpenCV's score of all features at the threshold), alternately, in
---rounds rounds. Printed per scene: the median
-time per frame of each and their ratio, the frames with a match in each, and the hidden share of
-the best matches that have one.
+--rounds rounds. Printed per scene: the median time per frame of each and their ratio, the
+frames with a match in each, and the hidden share of the best matches that have one.
 """
 
 from __future__ import annotations
